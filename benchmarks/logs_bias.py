@@ -18,7 +18,8 @@ import torch
 
 from icee_bo.benchmarks import build_tasks, run_all, summarize
 from icee_bo.config import TrainConfig
-from icee_bo.logs import LoggedTrajectory, logged_batch, validate_logs
+from icee_bo.data import logged_batches
+from icee_bo.logged_trajectories import LoggedTrajectory, validate_logs
 from icee_bo.model import ModelConfig
 from icee_bo.policies import PolicyConfig, rollout
 from icee_bo.priors import GPPriorConfig, sample_gp_tasks
@@ -57,7 +58,7 @@ def main() -> int:
     for weighting in ("importance", "none"):
         cfg = dataclasses.replace(base, weighting=weighting)
         folder = out / f"model-{weighting}"
-        train(cfg, folder, resume=True, progress=False, batch_fn=lambda step, cfg=cfg: logged_batch(logs, cfg, step))
+        train(cfg, folder, resume=True, progress=False, source=logged_batches(logs, cfg))
         recs = run_all(specs, ["icee-greedy", "icee-sample"], [0], 30, out / f"bench-{weighting}",
                        model=str(folder), progress=False)
         table[weighting] = summarize(recs)

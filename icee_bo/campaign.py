@@ -1,8 +1,10 @@
 """Ask/tell campaigns for experiments that run outside Python.
 
 A :class:`Campaign` owns a candidate set, the values told so far, the pending points
-(asked, not yet told) and its random stream. It proposes with the same proposers as
-``Optimizer.minimize`` (``Proposer.propose``), so there is one decision routine.
+(asked, not yet told), its random stream and its proposer's per-candidate-set state
+(``Proposer.prepare``'s return value). ``Optimizer.minimize`` is a loop of ``ask`` and
+``tell`` on a campaign, so there is one decision loop, and the maximisation sign is
+converted in one place (:func:`~icee_bo.candidates.to_minimized`, here).
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from icee_bo.candidates import as_candidate_array, fingerprint, to_unit_cube
+from icee_bo.candidates import as_candidate_array, fingerprint, to_minimized, to_unit_cube
+from icee_bo.errors import CampaignFileError, DecisionError, InputError
 
 __all__ = ["Campaign", "Asked", "Best", "encode_candidates"]
 
@@ -57,7 +60,7 @@ def encode_candidates(candidates) -> tuple[np.ndarray, dict | None]:
         return as_candidate_array(candidates), None
     df = candidates
     if df.shape[0] == 0 or df.shape[1] == 0:
-        raise ValueError(f"candidates must be non-empty, got a DataFrame of shape {df.shape}")
+        raise InputError(f"candidates must be non-empty, got a DataFrame of shape {df.shape}")
     cols, spec = [], []
     for name in df.columns:
         s = df[name]
@@ -66,7 +69,7 @@ def encode_candidates(candidates) -> tuple[np.ndarray, dict | None]:
             values = s.astype(object)
             if not all(isinstance(v, str) for v in values):
                 bad = next(v for v in values if not isinstance(v, str))
-                raise ValueError(f"Column {name!r} mixes strings with {type(bad).__name__} values ({bad!r}); "
+                raise InputError(f"Column {name!r} mixes strings with {type(bad).__name__} values ({bad!r}); "
                                  "expected numbers, booleans or strings only")
             levels = sorted(set(values))
             cols.append(np.stack([(values == lv).to_numpy(dtype=np.float64) for lv in levels], 1))
@@ -81,7 +84,7 @@ def encode_candidates(candidates) -> tuple[np.ndarray, dict | None]:
             cols.append(s.to_numpy(dtype=np.float64)[:, None])
             spec.append({"name": str(name), "kind": "float"})
         else:
-            raise ValueError(f"Column {name!r} has unsupported dtype {s.dtype}; expected float, integer, bool, "
+            raise InputError(f"Column {name!r} has unsupported dtype {s.dtype}; expected float, integer, bool, "
                              "string or categorical columns")
     X = as_candidate_array(np.concatenate(cols, 1))
     return X, {"columns": spec}
@@ -119,9 +122,9 @@ class Campaign:
             optimizer = Optimizer()
         d_max = getattr(optimizer, "d_max", None)
         if d_max is not None and self.X.shape[1] > d_max:
-            raise ValueError(f"candidates encode to d={self.X.shape[1]} columns, but the model supports at most d_max={d_max}")
-        if n_init < 1:
-            raise ValueError(f"n_init must be >= 1, got {n_init}")
+            raise InputError(f"candidates encode to d={self.X.shape[1]} columns, but the model supports at most d_max={d_max}")
+        if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or n_init < 1:
+            raise InputError(f"n_init must be a positive integer, got {n_init!r}")
         self.optimizer = optimizer
         self.maximize = bool(maximize)
         self.n_init = n_init
@@ -129,8 +132,9 @@ class Campaign:
         self.rng = np.random.default_rng(seed)
         self._told: list[tuple[int, float]] = []  # (index, value as told), in order
         self._pending: list[int] = []
+        self._queue: list[int] = []  # enqueued indices, asked before any proposal
         self._fingerprint = fingerprint(self.X)
-        self._prepared = False
+        self._state = None  # the proposer's state for this candidate set, made at the first proposal
 
     # -- state -----------------------------------------------------------------------
     @property
@@ -168,38 +172,82 @@ class Campaign:
         if not self._told:
             return None
         idx, mean = self._means()
-        k = int(np.argmax(mean) if self.maximize else np.argmin(mean))
+        k = int(np.argmin(to_minimized(mean, self.maximize)))
         return Best(index=int(idx[k]), x=self.row(int(idx[k])), value=float(mean[k]))
 
     # -- ask / tell --------------------------------------------------------------------
-    def ask(self, q: int = 1) -> Asked:
-        """Propose ``q`` distinct candidates, none evaluated or pending; they become pending.
+    def enqueue(self, indices) -> None:
+        """Have the next asks return these candidates first, in order (an explicit initial design).
 
         Raises:
-            ValueError: ``q < 1`` or more points than remain unevaluated and not pending.
+            InputError: a non-integer, out-of-range, repeated, evaluated or pending index.
         """
-        if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or q < 1:
-            raise ValueError(f"q must be a positive integer, got {q!r}")
+        new = []
+        for i in list(indices):
+            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or not 0 <= int(i) < self.n:
+                raise InputError(f"enqueued index {i!r} is not a candidate index in [0, {self.n - 1}]")
+            if int(i) in self._queue or int(i) in new or int(i) in self._pending or int(i) in self._means()[0]:
+                raise InputError(f"enqueued index {int(i)} is already enqueued, pending or evaluated")
+            new.append(int(i))
+        self._queue += new
+
+    def _excluded(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         idx, mean = self._means()
         excluded = np.zeros(self.n, dtype=bool)
         excluded[idx] = True
         excluded[self._pending] = True
+        return idx, mean, excluded
+
+    def _choose(self, q: int) -> tuple[list[int], bool]:
+        """``q`` new indices (enqueued first, then random, then proposed) and whether the proposer ran."""
+        idx, mean, excluded = self._excluded()
         free = int((~excluded).sum())
         if q > free:
-            raise ValueError(f"Asked for {q} points but only {free} candidates are neither evaluated nor pending")
-        if not self._prepared:
-            self.optimizer.prepare(to_unit_cube(self.X))
-            self._prepared = True
-        chosen: list[int] = []
+            raise InputError(f"Asked for {q} points but only {free} candidates are neither evaluated nor pending")
+        chosen = [i for i in self._queue if not excluded[i]][:q]
+        excluded[chosen] = True
         # random until n_init points are told or pending; and while nothing is told, the
         # policy has nothing to condition on, so the whole batch is random
-        n_random = q if len(idx) == 0 else min(q, max(0, self.n_init - len(idx) - len(self._pending)))
+        left = q - len(chosen)
+        n_random = left if len(idx) == 0 else min(left, max(0, self.n_init - len(idx) - len(self._pending) - len(chosen)))
         if n_random:
-            chosen += self.rng.choice(np.nonzero(~excluded)[0], size=n_random, replace=False).tolist()
-        if q - len(chosen) > 0:
-            y = -mean if self.maximize else mean  # minimisation inside, converted once here
-            chosen += [int(a) for a in self.optimizer.propose(idx, y, excluded, q - len(chosen), self.rng)]
+            pick = self.rng.choice(np.nonzero(~excluded)[0], size=n_random, replace=False).tolist()
+            chosen += pick
+            excluded[pick] = True
+        proposed = q - len(chosen) > 0
+        if proposed:
+            if self._state is None:
+                self._state = self.optimizer.prepare(to_unit_cube(self.X))
+            y = to_minimized(mean, self.maximize)
+            new = [int(a) for a in self.optimizer.propose(self._state, idx, y, excluded, q - len(chosen), self.rng)]
+            if len(set(new)) != len(new) or excluded[new].any():
+                raise DecisionError(f"{self.optimizer.name} proposed {new}, which repeats an evaluated, pending or "
+                                   "already chosen candidate")
+            chosen += new
+        return chosen, proposed
+
+    def _ask_one(self) -> tuple[int, bool]:
+        """One index for the ``minimize`` loop (made pending), and whether the proposer chose it."""
+        chosen, proposed = self._choose(1)
         self._pending += chosen
+        self._queue = [i for i in self._queue if i not in chosen]
+        return chosen[0], proposed
+
+    def ask(self, q: int = 1) -> Asked:
+        """Propose ``q`` distinct candidates, none evaluated or pending; they become pending.
+
+        Enqueued candidates (:meth:`enqueue`) come first, then random ones until ``n_init``
+        points are told or pending, then the optimiser's proposals.
+
+        Raises:
+            InputError: ``q < 1`` or more points than remain unevaluated and not pending.
+            DecisionError: the optimiser's scores were not finite (nothing becomes pending).
+        """
+        if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or q < 1:
+            raise InputError(f"q must be a positive integer, got {q!r}")
+        chosen, _ = self._choose(int(q))
+        self._pending += chosen
+        self._queue = [i for i in self._queue if i not in chosen]
         out = Asked(int(a) for a in chosen)
         out.rows = self._rows.iloc[list(out)] if self._columns is not None else self._rows[list(out)]
         return out
@@ -211,15 +259,15 @@ class Campaign:
             ValueError: ``index`` not in ``[0, N)`` or ``value`` NaN/inf; nothing is recorded then.
         """
         if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
-            raise ValueError(f"index must be an integer candidate index, got {index!r}")
+            raise InputError(f"index must be an integer candidate index, got {index!r}")
         if not 0 <= int(index) < self.n:
-            raise ValueError(f"index {index} is not in the candidate set [0, {self.n - 1}]")
+            raise InputError(f"index {index} is not in the candidate set [0, {self.n - 1}]")
         try:
             v = float(value)
         except (TypeError, ValueError):
-            raise ValueError(f"value must be a real number, got {value!r}") from None
+            raise InputError(f"value must be a real number, got {value!r}") from None
         if not math.isfinite(v):
-            raise ValueError(f"value must be finite, got {value!r} for index {index}")
+            raise InputError(f"value must be finite, got {value!r} for index {index}")
         self._told.append((int(index), v))
         if int(index) in self._pending:
             self._pending.remove(int(index))
@@ -257,17 +305,17 @@ class Campaign:
             optimizer: proposer for the loaded campaign (default ``Optimizer()``).
 
         Raises:
-            ValueError: not valid JSON, not a campaign file, corrupted content, or a file
-                that belongs to another candidate set.
+            CampaignFileError: (a ``ValueError``) not valid JSON, not a campaign file, corrupted
+                content, or a file that belongs to another candidate set.
         """
         try:
             data = json.loads(Path(path).read_text())
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise ValueError(f"{path} is not a readable campaign file: {e}") from None
+            raise CampaignFileError(f"{path} is not a readable campaign file: {e}") from None
         if not isinstance(data, dict) or data.get("format") != FILE_FORMAT:
-            raise ValueError(f"{path} is not an icee-bo campaign file (expected format {FILE_FORMAT!r})")
+            raise CampaignFileError(f"{path} is not an icee-bo campaign file (expected format {FILE_FORMAT!r})")
         if data.get("version") != FILE_VERSION:
-            raise ValueError(f"{path} has campaign file version {data.get('version')!r}; this icee-bo reads {FILE_VERSION}")
+            raise CampaignFileError(f"{path} has campaign file version {data.get('version')!r}; this icee-bo reads {FILE_VERSION}")
         try:
             if candidates is None:
                 c = data["candidates"]
@@ -280,16 +328,16 @@ class Campaign:
             camp = cls(candidates, maximize=bool(data["maximize"]), seed=data["seed"], optimizer=optimizer,
                        n_init=int(data["n_init"]))
             if camp._fingerprint != data["fingerprint"]:
-                raise ValueError(f"{path} belongs to another candidate set (fingerprint mismatch)")
+                raise CampaignFileError(f"{path} belongs to another candidate set (fingerprint mismatch)")
             told = [(int(i), float(v)) for i, v in data["history"]]
             pending = [int(i) for i in data["pending"]]
             for i, v in told:
                 if not 0 <= i < camp.n or not math.isfinite(v):
-                    raise ValueError(f"{path} has an invalid history entry {[i, v]}")
+                    raise CampaignFileError(f"{path} has an invalid history entry {[i, v]}")
             if any(not 0 <= i < camp.n for i in pending) or len(set(pending)) != len(pending):
-                raise ValueError(f"{path} has invalid pending indices {pending}")
+                raise CampaignFileError(f"{path} has invalid pending indices {pending}")
             camp._told, camp._pending = told, pending
             camp.rng.bit_generator.state = data["rng_state"]
         except (KeyError, TypeError, AttributeError) as e:
-            raise ValueError(f"{path} is a corrupted campaign file: missing or malformed {e}") from None
+            raise CampaignFileError(f"{path} is a corrupted campaign file: missing or malformed {e}") from None
         return camp

@@ -5,8 +5,9 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+from icee_bo.errors import InputError
 
-__all__ = ["as_candidate_array", "to_unit_cube", "fingerprint"]
+__all__ = ["as_candidate_array", "to_unit_cube", "fingerprint", "to_minimized"]
 
 
 def as_candidate_array(candidates, d_max: int | None = None) -> np.ndarray:
@@ -24,28 +25,42 @@ def as_candidate_array(candidates, d_max: int | None = None) -> np.ndarray:
     try:
         X = np.asarray(candidates, dtype=np.float64)
     except (TypeError, ValueError) as e:
-        raise ValueError(f"candidates must be a numeric (N, d) array-like; could not convert: {e}") from None
+        raise InputError(f"candidates must be a numeric (N, d) array-like; could not convert: {e}") from None
     if X.ndim != 2:
-        raise ValueError(f"candidates must be a 2-D (N, d) array, got {X.ndim} dimensions with {X.shape=}")
+        raise InputError(f"candidates must be a 2-D (N, d) array, got {X.ndim} dimensions with {X.shape=}")
     if X.shape[0] == 0 or X.shape[1] == 0:
-        raise ValueError(f"candidates must be non-empty, got {X.shape=}")
+        raise InputError(f"candidates must be non-empty, got {X.shape=}")
     bad = ~np.isfinite(X)
     if bad.any():
         rows = np.unique(np.nonzero(bad)[0])[:5].tolist()
-        raise ValueError(f"candidates contain NaN or inf (rows {rows})")
+        raise InputError(f"candidates contain NaN or inf (rows {rows})")
     if d_max is not None and X.shape[1] > d_max:
-        raise ValueError(f"candidates have d={X.shape[1]} columns, but the model supports at most d_max={d_max}")
+        raise InputError(f"candidates have d={X.shape[1]} columns, but the model supports at most d_max={d_max}")
     return X
 
 
-def to_unit_cube(X: np.ndarray) -> np.ndarray:
-    """Scale each column to [0, 1] by the set's bounds; constant columns map to 0.5."""
-    lo, hi = X.min(0), X.max(0)
+def to_unit_cube(X: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+    """Scale each column to [0, 1] by the bounds of ``reference`` (default ``X`` itself);
+    columns constant in the reference map to 0.5.
+
+    Args:
+        X: ``(M, d)`` rows to scale; reference: ``(N, d)`` the candidate set that fixes the bounds.
+    """
+    ref = X if reference is None else reference
+    lo, hi = ref.min(0), ref.max(0)
     span = hi - lo
-    out = np.full_like(X, 0.5)
+    out = np.full(X.shape, 0.5, dtype=np.float64)
     ok = span > 0
     out[:, ok] = (X[:, ok] - lo[ok]) / span[ok]
     return out
+
+
+def to_minimized(values, maximize: bool):
+    """The package's one sign rule: values as the (minimising) methods see them.
+
+    ``-values`` when maximising, else ``values`` unchanged (numbers or arrays).
+    """
+    return -values if maximize else values
 
 
 def fingerprint(X: np.ndarray) -> str:

@@ -8,7 +8,9 @@ trainer state (optimizer moments) is written by this package and read back with
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import math
 import os
 from pathlib import Path
 from typing import Any
@@ -16,17 +18,17 @@ from typing import Any
 import torch
 from safetensors.torch import load_file, save_file
 
+from icee_bo.errors import CheckpointError
 from icee_bo.model import ICEEModel, ModelConfig
 
 __all__ = ["FORMAT_VERSION", "CheckpointError", "save_model", "load_model", "read_config", "default_model_path"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: config.json carries the weights' SHA-256
+# sizes a config may ask for before anything is allocated (the shipped model is far below them)
+LIMITS = {"d_max": 64, "width": 4096, "heads": 64, "history_layers": 64, "candidate_layers": 64, "mlp_ratio": 16}
+MAX_PARAMETERS = 200_000_000
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
-
-
-class CheckpointError(ValueError):
-    """A checkpoint is missing, corrupted or of an incompatible format version."""
 
 
 def default_model_path() -> Path:
@@ -55,9 +57,47 @@ def save_model(folder: str | os.PathLike, model: ICEEModel, extra: dict[str, Any
     folder.mkdir(parents=True, exist_ok=True)
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
     _atomic_write(folder / WEIGHTS, lambda p: save_file(tensors, str(p)))
-    cfg = {"format_version": FORMAT_VERSION, "model": dataclasses.asdict(model.cfg), "extra": extra or {}}
+    cfg = {"format_version": FORMAT_VERSION, "model": dataclasses.asdict(model.cfg),
+           "weights_sha256": _sha256(folder / WEIGHTS), "extra": extra or {}}
     _atomic_write(folder / CONFIG, lambda p: p.write_text(json.dumps(cfg, indent=2)))
     return folder
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _model_config(data: Any, where: Path) -> ModelConfig:
+    """A :class:`ModelConfig` from JSON, refusing unknown keys, wrong types and absurd sizes
+    before anything is allocated."""
+    if not isinstance(data, dict):
+        raise CheckpointError(f"{where}: 'model' must be an object, got {type(data).__name__}")
+    names = {f.name: f for f in dataclasses.fields(ModelConfig)}
+    unknown = sorted(set(data) - set(names))
+    if unknown:
+        raise CheckpointError(f"{where}: unknown model config key(s) {unknown}")
+    for k, v in data.items():
+        want = type(getattr(ModelConfig(), k))
+        if want is int and (isinstance(v, bool) or not isinstance(v, int)):
+            raise CheckpointError(f"{where}: model.{k} must be an integer, got {v!r}")
+        if want is not int and not isinstance(v, want):
+            raise CheckpointError(f"{where}: model.{k} must be a {want.__name__}, got {v!r}")
+        if k in LIMITS and not 1 <= v <= LIMITS[k]:
+            raise CheckpointError(f"{where}: model.{k}={v} is outside [1, {LIMITS[k]}]")
+    try:
+        cfg = ModelConfig(**data)
+    except (TypeError, ValueError) as e:
+        raise CheckpointError(f"Bad model config in {where}: {e}") from None
+    w, layers = cfg.width, cfg.history_layers + cfg.candidate_layers
+    approx = layers * (4 + 2 * cfg.mlp_ratio) * w * w + 4 * cfg.d_max * w
+    if approx > MAX_PARAMETERS:
+        raise CheckpointError(f"{where}: a model of width {w} with {layers} layers has ~{approx:.2g} parameters, "
+                              f"more than the {MAX_PARAMETERS:.0e} this loader accepts")
+    return cfg
 
 
 def read_config(folder: str | os.PathLike) -> dict[str, Any]:
@@ -67,22 +107,28 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
         raise CheckpointError(f"No {CONFIG} in {str(folder)!r}: not an icee-bo checkpoint folder")
     try:
         cfg = json.loads(path.read_text())
-    except json.JSONDecodeError as e:
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
         raise CheckpointError(f"{path} is not valid JSON: {e}") from None
     version = cfg.get("format_version") if isinstance(cfg, dict) else None
     if version != FORMAT_VERSION:
         raise CheckpointError(
             f"{path} has format_version={version!r}, but this icee-bo reads format_version={FORMAT_VERSION}"
         )
+    if not isinstance(cfg.get("weights_sha256"), str):
+        raise CheckpointError(f"{path} has no 'weights_sha256' string: the weights cannot be verified")
     return cfg
 
 
 def load_model(folder: str | os.PathLike | None = None, device: str | torch.device = "cpu") -> ICEEModel:
     """Load a model saved by :func:`save_model` (default: the shipped model).
 
+    The config is validated (types, sizes) before the model is built, the weights file must
+    match the SHA-256 recorded in ``config.json``, and every weight must be finite.
+
     Raises:
-        CheckpointError: missing files, wrong format version, or weights that do not
-            match the config.
+        CheckpointError: missing files, wrong format version, a malformed or absurdly sized
+            config, weights whose checksum does not match, non-finite weights, or weights that
+            do not match the config.
 
     Example:
         >>> from icee_bo import load_model
@@ -91,17 +137,23 @@ def load_model(folder: str | os.PathLike | None = None, device: str | torch.devi
     """
     folder = Path(folder) if folder is not None else default_model_path()
     cfg = read_config(folder)
-    try:
-        mcfg = ModelConfig(**cfg["model"])
-    except (TypeError, ValueError) as e:
-        raise CheckpointError(f"Bad model config in {folder / CONFIG}: {e}") from None
-    model = ICEEModel(mcfg)
+    if "model" not in cfg:
+        raise CheckpointError(f"{folder / CONFIG} has no 'model' entry")
+    mcfg = _model_config(cfg["model"], folder / CONFIG)
     weights = folder / WEIGHTS
     if not weights.is_file():
         raise CheckpointError(f"No {WEIGHTS} in {str(folder)!r}")
+    digest = _sha256(weights)
+    if digest != cfg["weights_sha256"]:
+        raise CheckpointError(f"{weights} does not match the checksum in {folder / CONFIG} "
+                              f"(sha256 {digest[:12]}… vs {str(cfg['weights_sha256'])[:12]}…): corrupted or modified")
+    model = ICEEModel(mcfg)
     try:
         state = load_file(str(weights))
         model.load_state_dict(state)
     except Exception as e:  # safetensors header errors, shape mismatches
         raise CheckpointError(f"Could not load weights from {weights}: {e}") from None
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(torch.isfinite(v).all())]
+    if bad:
+        raise CheckpointError(f"{weights} has non-finite values in {bad[:5]}")
     return model.to(device).eval()

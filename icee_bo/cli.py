@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from icee_bo.errors import InputError
 
 __all__ = ["main"]
 
@@ -12,19 +13,21 @@ def _train(args: argparse.Namespace) -> int:
     from icee_bo.config import load_config
     from icee_bo.training import train
 
+    from icee_bo.data import logged_batches, prior_batches
+
     cfg = load_config(args.config)
-    sampler = batch_fn = None
+    source = val_sampler = None
     if args.tables:
         from icee_bo.priors import TablePrior, load_tables
 
-        sampler = TablePrior(load_tables(args.tables), pad_to=cfg.prior.pad_to)
+        val_sampler = TablePrior(load_tables(args.tables), pad_to=cfg.prior.pad_to)
+        source = prior_batches(cfg, val_sampler)
     if args.logs:
-        from icee_bo.logs import load_logs, logged_batch
+        from icee_bo.logged_trajectories import load_logs
 
         if cfg.objective != "sparse":
-            raise ValueError("training on logs needs objective = \"sparse\" (and model.score_rule = \"logit\") in the config")
-        logs = load_logs(args.logs, d_max=cfg.model.d_max)
-        batch_fn = lambda step: logged_batch(logs, cfg, step)
+            raise InputError("training on logs needs objective = \"sparse\" (and model.score_rule = \"logit\") in the config")
+        source = logged_batches(load_logs(args.logs, d_max=cfg.model.d_max), cfg)
     dist = False
     import os
 
@@ -39,7 +42,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         summary = train(cfg, args.out, resume=args.resume, device=args.device,
                         time_limit_s=None if args.minutes is None else 60 * args.minutes,
-                        progress=not args.no_progress, sampler=sampler, batch_fn=batch_fn)
+                        progress=not args.no_progress, source=source, val_sampler=val_sampler)
     finally:
         if dist:
             import torch.distributed as td
@@ -79,13 +82,12 @@ def _demo(args: argparse.Namespace) -> int:
     from icee_bo.benchmarks import initial_indices, make_task, regret_curves
 
     task = make_task({"kind": "synthetic", "name": "Branin", "dim": None, "n": 1024, "design": "random", "k": 0})
-    rows = {task.X[i].tobytes(): i for i in range(len(task.X))}
-    f = lambda x: float(task.values[rows[x.tobytes()]])
+    f = lambda i: float(task.values[i])
     init = initial_indices(task.name, len(task.X), 0)
     print(f"Minimising Branin on {len(task.X)} random candidates, budget {args.budget}, shared first point {init}")
     print(f"{'method':<12} {'best y':>10} {'norm. regret':>13} {'median s/decision':>18}")
     for opt in (Optimizer(mode="greedy"), Optimizer(mode="sample"), GPEI(), RandomSearch()):
-        res = opt.minimize(f, task.X, budget=args.budget, seed=0, initial_indices=init)
+        res = opt.minimize(f, task.X, budget=args.budget, seed=0, initial_indices=init, by_index=True)
         reg = regret_curves(task.values, res.indices)[0][-1]
         print(f"{opt.name:<12} {res.best_y:>10.4f} {reg:>13.5f} {np.median(res.step_times[1:]):>18.5f}")
     return 0
@@ -146,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--minutes", type=float, default=None, help="stop (with a checkpoint) after this many minutes")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     t.add_argument("--tables", default=None, help=".npz of user tables X_0, y_0, X_1, y_1, ... (a table prior)")
-    t.add_argument("--logs", default=None, help=".npz of logged trajectories (see icee_bo.logs.save_logs)")
+    t.add_argument("--logs", default=None, help=".npz of logged trajectories (see icee_bo.logged_trajectories.save_logs)")
     t.set_defaults(func=_train)
 
     from icee_bo.benchmarks.runner import METHODS

@@ -7,6 +7,7 @@ an error that names the key.
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -17,11 +18,13 @@ from typing import Any
 from icee_bo.model import ModelConfig
 from icee_bo.policies import PolicyConfig
 from icee_bo.priors import GPPriorConfig
+from icee_bo.errors import ConfigError
 
 __all__ = ["TrainConfig", "OBJECTIVES", "WEIGHTINGS", "config_from_dict", "config_to_dict", "load_config", "dump_config"]
 
 OBJECTIVES = ("dense", "sparse")
 WEIGHTINGS = ("importance", "none")
+TARGETS = ("sampled", "exact")
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,9 @@ class TrainConfig:
             or ``"sparse"`` (the paper's one action per step, softmax likelihood).
         weighting: ``"importance"`` (U(a)/π(a), unbiased) or ``"none"`` (ICEE-biased);
             used by the sparse objective.
+        targets: dense labels ``"sampled"`` (the outcome) or ``"exact"`` (its exact posterior
+            expectation under the task's true hyperparameters where known; see :mod:`icee_bo.data`).
+        ei_weight: weight of the EI head's loss (models with ``ei_head``).
         steps: optimiser steps.
         batch_size: tasks per step.
         prefixes: history lengths sampled per task per step.
@@ -43,7 +49,9 @@ class TrainConfig:
         lr, warmup, min_lr_ratio, weight_decay, grad_clip: AdamW with linear warm-up
             and cosine decay to ``lr * min_lr_ratio``.
         seed: data and initialisation seed; step k's data is seeded from (seed, k).
-        val_every, val_tasks, val_budget: validation regret on held-out GP tasks.
+        val_every, val_tasks, val_n, val_budget: validation on a fixed set of ``val_tasks``
+            held-out tasks of ``val_n`` candidates: mean normalised regret over budgets
+            5..``val_budget`` (:func:`icee_bo.training.validation_auc`).
         checkpoint_every_s: seconds between checkpoints.
     """
 
@@ -52,6 +60,8 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     objective: str = "dense"
     weighting: str = "importance"
+    targets: str = "sampled"
+    ei_weight: float = 1.0
     steps: int = 20000
     batch_size: int = 32
     prefixes: int = 4
@@ -65,31 +75,38 @@ class TrainConfig:
     grad_clip: float = 1.0
     seed: int = 0
     val_every: int = 500
-    val_tasks: int = 48
-    val_budget: int = 30
+    val_tasks: int = 256
+    val_n: int = 256
+    val_budget: int = 50
     checkpoint_every_s: float = 180.0
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
-            raise ValueError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+            raise ConfigError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        if self.targets not in TARGETS:
+            raise ConfigError(f"targets must be one of {TARGETS}, got {self.targets!r}")
+        if not (math.isfinite(self.ei_weight) and self.ei_weight >= 0):
+            raise ConfigError(f"ei_weight must be a finite number >= 0, got {self.ei_weight}")
+        if self.val_budget > self.val_n:
+            raise ConfigError(f"val_budget ({self.val_budget}) must be <= val_n ({self.val_n})")
         if self.weighting not in WEIGHTINGS:
-            raise ValueError(f"weighting must be one of {WEIGHTINGS}, got {self.weighting!r}")
-        for name in ("steps", "batch_size", "prefixes", "queries", "t_max", "val_every", "val_tasks", "val_budget"):
+            raise ConfigError(f"weighting must be one of {WEIGHTINGS}, got {self.weighting!r}")
+        for name in ("steps", "batch_size", "prefixes", "queries", "t_max", "val_every", "val_tasks", "val_n", "val_budget"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         lo, hi = self.n_range
         if not 2 <= lo <= hi:
-            raise ValueError(f"n_range must satisfy 2 <= low <= high, got {self.n_range}")
+            raise ConfigError(f"n_range must satisfy 2 <= low <= high, got {self.n_range}")
         if self.t_max >= lo:
-            raise ValueError(f"t_max must be < n_range[0] so a history never exhausts the candidates, got {self.t_max=}, {self.n_range=}")
+            raise ConfigError(f"t_max must be < n_range[0] so a history never exhausts the candidates, got {self.t_max=}, {self.n_range=}")
         if not self.lr > 0 or not 0 <= self.min_lr_ratio <= 1 or self.warmup < 0:
-            raise ValueError(f"Need lr > 0, 0 <= min_lr_ratio <= 1, warmup >= 0; got {self.lr=}, {self.min_lr_ratio=}, {self.warmup=}")
+            raise ConfigError(f"Need lr > 0, 0 <= min_lr_ratio <= 1, warmup >= 0; got {self.lr=}, {self.min_lr_ratio=}, {self.warmup=}")
         if self.grad_clip <= 0 or self.weight_decay < 0:
-            raise ValueError(f"Need grad_clip > 0 and weight_decay >= 0, got {self.grad_clip=}, {self.weight_decay=}")
+            raise ConfigError(f"Need grad_clip > 0 and weight_decay >= 0, got {self.grad_clip=}, {self.weight_decay=}")
         if self.model.d_max != self.prior.pad_to:
-            raise ValueError(f"model.d_max ({self.model.d_max}) must equal prior.pad_to ({self.prior.pad_to})")
+            raise ConfigError(f"model.d_max ({self.model.d_max}) must equal prior.pad_to ({self.prior.pad_to})")
         if (self.model.score_rule == "logsigmoid") != (self.objective == "dense"):
-            raise ValueError(
+            raise ConfigError(
                 f"model.score_rule must be 'logsigmoid' for the dense objective and 'logit' for the sparse one, "
                 f"got {self.model.score_rule=} with {self.objective=}"
             )
@@ -104,31 +121,31 @@ def _convert(tp: Any, value: Any, key: str) -> Any:
     origin = typing.get_origin(tp)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
-            raise ValueError(f"{key}: expected a table, got {value!r}")
+            raise ConfigError(f"{key}: expected a table, got {value!r}")
         return config_from_dict(tp, value, prefix=key + ".")
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
-            raise ValueError(f"{key}: expected a list, got {value!r}")
+            raise ConfigError(f"{key}: expected a list, got {value!r}")
         args = typing.get_args(tp)
         inner = args[0] if len(args) == 2 and args[1] is Ellipsis else None
         if inner is None and len(args) != len(value):
-            raise ValueError(f"{key}: expected {len(args)} values, got {len(value)}: {value!r}")
+            raise ConfigError(f"{key}: expected {len(args)} values, got {len(value)}: {value!r}")
         return tuple(_convert(inner or a, v, key) for a, v in zip(args if inner is None else [inner] * len(value), value))
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{key}: expected a number, got {value!r}")
+            raise ConfigError(f"{key}: expected a number, got {value!r}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{key}: expected an integer, got {value!r}")
+            raise ConfigError(f"{key}: expected an integer, got {value!r}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ValueError(f"{key}: expected a string, got {value!r}")
+            raise ConfigError(f"{key}: expected a string, got {value!r}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ValueError(f"{key}: expected true or false, got {value!r}")
+            raise ConfigError(f"{key}: expected true or false, got {value!r}")
         return value
     if origin in (typing.Union, types.UnionType):
         return value
@@ -145,12 +162,12 @@ def config_from_dict(cls: type, data: dict[str, Any], prefix: str = "") -> Any:
     names = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - names)
     if unknown:
-        raise ValueError(f"Unknown config key(s) {[prefix + k for k in unknown]}; valid keys are {sorted(prefix + n for n in names)}")
+        raise ConfigError(f"Unknown config key(s) {[prefix + k for k in unknown]}; valid keys are {sorted(prefix + n for n in names)}")
     kwargs = {k: _convert(hints[k], v, prefix + k) for k, v in data.items()}
     try:
         return cls(**kwargs)
-    except ValueError as e:
-        raise ValueError(f"{prefix.rstrip('.') or cls.__name__}: {e}") from None
+    except ValueError as e:  # the dataclasses' own checks
+        raise ConfigError(f"{prefix.rstrip('.') or cls.__name__}: {e}") from None
 
 
 def load_config(path: str | Path) -> TrainConfig:

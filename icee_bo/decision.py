@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 
+from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
-__all__ = ["CandidateScorer", "choose", "MODES"]
+__all__ = ["CandidateScorer", "choose", "fantasy_history", "MODES"]
 
 MODES = ("greedy", "sample")
 
@@ -28,15 +30,22 @@ class CandidateScorer:
         x: ``(B, N, d)`` candidates already in the unit cube (``d <= d_max``).
         d: ``(B,)`` active dimensions per task when rows are zero-padded; default ``d``.
         chunk: candidates scored per forward pass (bounds memory for large N).
+        acquisition: what the scores rank by, one of the model's ``cfg.acquisitions``.
     """
 
-    def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384):
+    def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
+                 acquisition: str = "pi"):
+        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
+            raise InputError(f"chunk must be a positive integer, got {chunk!r}")
+        if acquisition not in model.cfg.acquisitions:
+            raise InputError(f"acquisition must be one of {model.cfg.acquisitions} for this model, got {acquisition!r}")
         self.model = model.eval()
+        self.acquisition = acquisition
         p = next(model.parameters())
         B, N, width = x.shape
         D = model.cfg.d_max
         if width > D:
-            raise ValueError(f"Candidates have {width} dimensions, but the model supports at most d_max={D}")
+            raise InputError(f"Candidates have {width} dimensions, but the model supports at most d_max={D}")
         self.x = torch.zeros(B, N, D, dtype=p.dtype, device=p.device)
         self.x[..., :width] = torch.as_tensor(x, dtype=p.dtype, device=p.device)
         d = torch.full((B,), width, dtype=torch.long) if d is None else torch.as_tensor(d, dtype=torch.long)
@@ -50,30 +59,58 @@ class CandidateScorer:
         return self.x.shape[1]
 
     def log_scores(self, index: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-        """``log p(a | c=1, H)`` (up to a constant) of every candidate.
+        """Log-scores of every candidate: ``log p(a | c=1, H)`` up to a constant, or ``log EI``.
 
         Args:
             index: ``(B, t)`` int64 evaluated candidates (t >= 1).
-            y: ``(B, t)`` their values, lower is better.
+            y: ``(B, t)`` their values, lower is better (kept in float64 until standardised).
 
         Returns:
             ``(B, N)`` float32 scores (evaluated candidates are not masked here).
         """
         dev = self.x.device
         index = torch.as_tensor(index, dtype=torch.long, device=dev)
-        y = torch.as_tensor(y, dtype=torch.float32, device=dev)
-        if index.ndim != 2 or index.shape != y.shape or index.shape[1] < 1:
-            raise ValueError(f"Need index and y of equal shape (B, t>=1), got {index.shape=}, {y.shape=}")
+        if index.ndim != 2 or index.shape[1] < 1:
+            raise InputError(f"Need index of shape (B, t>=1), got {tuple(index.shape)}")
         xh = torch.gather(self.x, 1, index.unsqueeze(-1).expand(-1, -1, self.x.shape[-1]))  # (B, t, D)
-        valid = torch.ones_like(index, dtype=torch.bool)
-        out = torch.empty(self.x.shape[:2], device=dev)
+        return self.log_scores_at(xh, y)
+
+    def log_scores_at(self, xh: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """As :meth:`log_scores`, with the history given by its points ``xh`` ``(B, t, d)``
+        (unit cube; zero-padded here to ``d_max``) instead of candidate indices."""
+        dev = self.x.device
+        xh = torch.as_tensor(xh, dtype=self.x.dtype, device=dev)
+        if xh.shape[-1] < self.x.shape[-1]:
+            xh = torch.nn.functional.pad(xh, (0, self.x.shape[-1] - xh.shape[-1]))
+        y = torch.as_tensor(y, device=dev)
+        y = y.to(torch.float64) if y.is_floating_point() else y.double()
+        if y.shape != xh.shape[:2]:
+            raise InputError(f"Need a history of equal lengths, got points {tuple(xh.shape)} and values {tuple(y.shape)}")
+        valid = torch.ones(y.shape, dtype=torch.bool, device=dev)
+        out = torch.full(self.x.shape[:2], math.nan, device=dev)  # any entry left unscored fails the finite check
         with torch.inference_mode():
             memory, key_mask = self.model.encode_history(xh, y, valid, self.d)
             for s in range(0, self.n, self.chunk):
                 sl = slice(s, s + self.chunk)
                 logits = self.model.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d)
-                out[:, sl] = self.model.log_policy(logits)
+                out[:, sl] = self.model.log_policy(logits, self.acquisition)
         return out
+
+
+def fantasy_history(index, y, pending) -> tuple:
+    """The history with ``pending`` points imputed at the incumbent value ("constant liar").
+
+    Args:
+        index: ``(t,)`` evaluated indices (or ``(t, d)`` points); y: ``(t,)`` values;
+        pending: ``(p,)`` indices (or ``(p, d)`` points) asked but not yet told.
+
+    Returns:
+        ``(index', y')`` with the pending entries appended; ``y'`` repeats ``min(y)`` for them.
+    """
+    index, y, pending = np.asarray(index), np.asarray(y, dtype=np.float64), np.asarray(pending)
+    if len(pending) == 0:
+        return index, y
+    return np.concatenate([index, pending.astype(index.dtype)]), np.concatenate([y, np.full(len(pending), y.min())])
 
 
 def choose(log_scores: torch.Tensor, excluded: torch.Tensor, mode: str, gen: torch.Generator | None, q: int = 1) -> torch.Tensor:
@@ -89,12 +126,20 @@ def choose(log_scores: torch.Tensor, excluded: torch.Tensor, mode: str, gen: tor
 
     Returns:
         ``(B, q)`` int64 indices.
+
+    Raises:
+        DecisionError: a score of a candidate that may be chosen is NaN or infinite.
     """
     if mode not in MODES:
-        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        raise InputError(f"mode must be one of {MODES}, got {mode!r}")
     free = (~excluded).sum(1)
     if int(free.min()) < q:
-        raise ValueError(f"Asked for {q} points but only {int(free.min())} candidates remain")
+        raise InputError(f"Asked for {q} points but only {int(free.min())} candidates remain")
+    bad = ~torch.isfinite(log_scores) & ~excluded
+    if bool(bad.any()):
+        # topk over NaN would return indices 0, 1, 2, ...: a silent scan in index order
+        raise DecisionError(f"{int(bad.sum())} candidate scores are NaN or infinite (first at index "
+                            f"{int(bad.nonzero()[0, -1])}); the model or its inputs are broken, so nothing was chosen")
     s = log_scores.float().masked_fill(excluded, -math.inf)
     if mode == "sample":
         u = torch.rand(s.shape, generator=gen).to(s.device)

@@ -8,6 +8,7 @@ evaluation k is ``c_k = 1`` if it improves on every earlier value, else 0. Train
 from __future__ import annotations
 
 import torch
+from icee_bo.errors import InputError
 
 __all__ = ["return_to_go", "improvement_targets", "importance_weights", "running_min"]
 
@@ -73,5 +74,5 @@ def importance_weights(behaviour_prob: torch.Tensor, n_remaining: torch.Tensor) 
     """
     if not torch.all((behaviour_prob > 0) & (behaviour_prob <= 1)):
         bad = behaviour_prob[~((behaviour_prob > 0) & (behaviour_prob <= 1))]
-        raise ValueError(f"Behaviour probabilities must lie in (0, 1]; got {bad[:5].tolist()}")
+        raise InputError(f"Behaviour probabilities must lie in (0, 1]; got {bad[:5].tolist()}")
     return (1.0 / (n_remaining.float() * behaviour_prob.float())).float()

@@ -13,9 +13,12 @@ forward pass per decision:
    the same kind of distance bias, then an MLP. A candidate's score therefore does not
    depend on which other candidates are present, and the cost is linear in N.
 
-The head gives two logits per candidate, for ``c = 1`` and ``c = 0``. ``log_policy``
-turns the ``c = 1`` logit into ``log p(a | c=1, H)`` up to a constant, according to how
-the model was trained (see :mod:`icee_bo.training`).
+The head gives two outputs per candidate. The first is the ``c = 1`` logit; ``log_policy``
+turns it into ``log p(a | c=1, H)`` up to a constant, according to how the model was
+trained (see :mod:`icee_bo.training`). The second is the ``c = 0`` logit of the sparse
+objective or, for a dense model with ``ei_head=True``, the expected improvement
+(``softplus`` of it, in units of :func:`value_scale`): the graded return-to-go
+``max(0, y* - y(a))`` regressed on every candidate, whose conditional mean is EI.
 
 History tokens carry order-invariant features only (standardised value, gap to the
 incumbent, incumbent flag, log history size); the return-to-go of past evaluations is
@@ -32,10 +35,16 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["ModelConfig", "ICEEModel", "history_features", "SCORE_RULES"]
+from icee_bo.values import standardize, value_scale
+from icee_bo.errors import ConfigError
+
+__all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value_scale", "SCORE_RULES",
+           "VALUE_FEATURES", "ACQUISITIONS"]
 
 SCORE_RULES = ("logsigmoid", "logit")
-N_HIST_FEATURES = 4  # z, z - z_min, is_best, log(1 + t)
+VALUE_FEATURES = ("z", "z+rank")
+ACQUISITIONS = ("pi", "ei")  # what the model's scores rank by: probability or expected improvement
+N_HIST_FEATURES = {"z": 4, "z+rank": 5}  # z, z - z_min, is_best, log(1 + t) [, normal score of the rank]
 
 
 @dataclass(frozen=True)
@@ -52,6 +61,12 @@ class ModelConfig:
         score_rule: how the ``c=1`` logit maps to ``log p(a | c=1, H)``: ``"logsigmoid"``
             for the dense objective (the logit estimates PI), ``"logit"`` for the
             paper's softmax objective.
+        value_features: ``"z"`` (standardised values, gap to the incumbent, incumbent flag,
+            history size) or ``"z+rank"`` (also the normal score of each value's rank,
+            which a monotone transform of ``y`` leaves unchanged).
+        ei_head: the second output estimates expected improvement (dense objective only).
+        acquisition: the rule the optimiser uses by default, one of :data:`ACQUISITIONS`
+            (``"ei"`` needs ``ei_head``).
     """
 
     d_max: int = 8
@@ -61,43 +76,65 @@ class ModelConfig:
     candidate_layers: int = 2
     mlp_ratio: int = 2
     score_rule: str = "logsigmoid"
+    value_features: str = "z"
+    ei_head: bool = False
+    acquisition: str = "pi"
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
-            raise ValueError(f"width must be divisible by heads, got {self.width=}, {self.heads=}")
+            raise ConfigError(f"width must be divisible by heads, got {self.width=}, {self.heads=}")
         if self.score_rule not in SCORE_RULES:
-            raise ValueError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
+            raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
         for name in ("d_max", "width", "heads", "history_layers", "candidate_layers", "mlp_ratio"):
             if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.value_features not in VALUE_FEATURES:
+            raise ConfigError(f"value_features must be one of {VALUE_FEATURES}, got {self.value_features!r}")
+        if self.ei_head and self.score_rule != "logsigmoid":
+            raise ConfigError("ei_head needs the dense objective's score_rule='logsigmoid'")
+        if self.acquisition not in self.acquisitions:
+            raise ConfigError(f"acquisition must be one of {self.acquisitions} for this model, got {self.acquisition!r}")
+
+    @property
+    def acquisitions(self) -> tuple[str, ...]:
+        """The rules this model can rank candidates by."""
+        return ACQUISITIONS if self.ei_head else ("pi",)
 
 
-def history_features(y: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
+def history_features(y: torch.Tensor, valid: torch.Tensor, kind: str = "z") -> torch.Tensor:
     """Order-invariant value features of each history token.
 
-    ``y`` is standardised over the valid entries of each row, so features (and hence
-    decisions) do not change under ``y -> a y + b`` with ``a > 0``.
+    ``y`` is standardised by :func:`standardize` (float64), so features (and hence decisions)
+    do not change under ``y -> a y + b`` with ``a > 0``. With ``kind="z+rank"`` a fifth
+    feature, the normal score ``Φ^{-1}((rank - 1/2) / t)`` of each value, is unchanged by
+    any increasing transform of ``y``.
 
     Args:
         y: ``(S, T)`` values, lower is better; entries where ``valid`` is False are ignored.
         valid: ``(S, T)`` bool mask of the history entries of each row (at least one).
+        kind: one of :data:`VALUE_FEATURES`.
 
     Returns:
-        ``(S, T, 4)`` float32 features: z, z - min z, 1[z == min z], log(1 + t).
+        ``(S, T, 4 or 5)`` float32 features: z, z - min z, 1[z == min z], log(1 + t)[, rank score].
     """
+    z64 = standardize(y, valid)[0]
     v = valid.float()
     n = v.sum(1, keepdim=True).clamp_min(1.0)
-    y = torch.where(valid, y.float(), 0.0)
-    mean = (y * v).sum(1, keepdim=True) / n
-    var = ((y - mean).square() * v).sum(1, keepdim=True) / n
-    std = torch.where(var > 1e-20, var.sqrt(), torch.ones_like(var))
-    z = (y - mean) / std
-    zmin = torch.where(valid, z, math.inf).min(1, keepdim=True).values
-    gap = z - zmin
+    zmin = torch.where(valid, z64, math.inf).min(1, keepdim=True).values
+    gap = (z64 - zmin).float()
     is_best = (gap <= 0).float()
+    z = z64.float()
     logt = torch.log1p(n).expand_as(z) / math.log(101.0)
-    feats = torch.stack([z, gap, is_best, logt], dim=-1)
-    return feats * v.unsqueeze(-1)
+    feats = [z, gap, is_best, logt]
+    if kind == "z+rank":
+        key = torch.where(valid, z64, math.inf)
+        # rank with ties averaged: count of smaller plus half the equal ones (O(T^2), T <= a few hundred)
+        less = (key.unsqueeze(2) > key.unsqueeze(1)).to(torch.float64)  # (S, T, T): key_j < key_i
+        equal = (key.unsqueeze(2) == key.unsqueeze(1)).to(torch.float64)
+        rank = (less * valid.unsqueeze(1)).sum(2) + 0.5 * (equal * valid.unsqueeze(1)).sum(2)  # in (0, t)
+        p = (rank / n.to(torch.float64)).clamp(1e-6, 1 - 1e-6)
+        feats.append((math.sqrt(2.0) * torch.erfinv(2 * p - 1)).float())
+    return torch.stack(feats, dim=-1) * v.unsqueeze(-1)
 
 
 class MLP(nn.Module):
@@ -193,7 +230,7 @@ class ICEEModel(nn.Module):
         self.cfg = cfg
         w, D = cfg.width, cfg.d_max
         self.cand_embed = nn.Sequential(nn.Linear(2 * D, w), nn.ReLU(), nn.Linear(w, w))
-        self.hist_embed = nn.Sequential(nn.Linear(2 * D + N_HIST_FEATURES, w), nn.ReLU(), nn.Linear(w, w))
+        self.hist_embed = nn.Sequential(nn.Linear(2 * D + N_HIST_FEATURES[cfg.value_features], w), nn.ReLU(), nn.Linear(w, w))
         self.null = nn.Parameter(torch.zeros(1, 1, w))
         self.hist_blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.history_layers))
         self.ln_mem = nn.LayerNorm(w)
@@ -230,7 +267,7 @@ class ICEEModel(nn.Module):
             ``(S, 1, 1, T+1)``, or None when every entry is valid.
         """
         S, T, _ = xh.shape
-        tok = self.hist_embed(torch.cat([xh, self._dim_mask(d, T), history_features(yh, valid)], dim=-1))
+        tok = self.hist_embed(torch.cat([xh, self._dim_mask(d, T), history_features(yh, valid, self.cfg.value_features)], dim=-1))
         tok = torch.cat([self.null.expand(S, 1, -1), tok], dim=1)  # (S, T+1, w)
         key_mask = None
         if not bool(valid.all()):
@@ -257,14 +294,29 @@ class ICEEModel(nn.Module):
             q = blk(q, memory, uc, uh, key_mask)
         return self.head(self.ln_out(q))
 
-    def log_policy(self, logits: torch.Tensor) -> torch.Tensor:
-        """``log p(a | c=1, H)`` up to an additive constant, from :meth:`score`'s output.
+    def log_policy(self, logits: torch.Tensor, acquisition: str = "pi") -> torch.Tensor:
+        """Log-scores to rank (greedy) or sample (``p ∝ exp``) candidates, from :meth:`score`'s output.
+
+        ``"pi"``: ``log p(a | c=1, H)`` up to an additive constant (the ICEE policy, ∝ PI).
+        ``"ei"``: ``log EI(a | H)`` (units of :func:`value_scale`), from the EI head.
 
         Args:
             logits: ``(..., 2)``.
+            acquisition: one of :attr:`ModelConfig.acquisitions`.
 
         Returns:
             ``(...)``.
         """
+        if acquisition == "ei":
+            if not self.cfg.ei_head:
+                raise ConfigError(f"This model has no EI head; its acquisitions are {self.cfg.acquisitions}")
+            return torch.log(self.expected_improvement(logits).clamp_min(1e-30))
+        if acquisition != "pi":
+            raise ConfigError(f"acquisition must be one of {self.cfg.acquisitions}, got {acquisition!r}")
         c1 = logits[..., 0]
         return F.logsigmoid(c1) if self.cfg.score_rule == "logsigmoid" else c1
+
+    @staticmethod
+    def expected_improvement(logits: torch.Tensor) -> torch.Tensor:
+        """``(...)`` EI estimate (units of :func:`value_scale`) from ``(..., 2)`` outputs of an EI-head model."""
+        return F.softplus(logits[..., 1])

@@ -1,8 +1,12 @@
-"""The optimiser: one loop (``run_minimize``) shared by ICEE and every baseline.
+"""The optimiser: ``minimize`` is a loop of :meth:`Campaign.ask` and :meth:`Campaign.tell`.
 
-A *proposer* turns a history into the next candidate indices; ``run_minimize`` owns
-evaluation, validation, timing and stopping rules. :class:`~icee_bo.campaign.Campaign`
-(ask/tell) calls the same proposers.
+A *proposer* (ICEE or a baseline) is shared and stateless: :meth:`Proposer.prepare`
+returns the per-candidate-set state, which the campaign that uses it holds, and
+:meth:`Proposer.propose` turns (state, history) into the next candidate indices. One
+proposer can therefore serve any number of campaigns, acquisitions and threads.
+:func:`run_minimize` adds evaluation, timing, stopping rules and error handling around
+the campaign; the campaign owns the random start, the exclusion of evaluated and pending
+points, and the maximisation sign (converted once, at its boundary).
 """
 
 from __future__ import annotations
@@ -10,17 +14,21 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Callable, Protocol, Sequence
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 import torch
 
-from icee_bo.candidates import as_candidate_array, to_unit_cube
+from icee_bo.candidates import as_candidate_array, to_minimized
 from icee_bo.checkpoints import load_model
-from icee_bo.decision import MODES, CandidateScorer, choose
+from icee_bo.decision import MODES, CandidateScorer, choose, fantasy_history
+from icee_bo.errors import DecisionError, IceeBoError, InputError, LoopError
 from icee_bo.model import ICEEModel
 
-__all__ = ["Proposer", "OptimizationResult", "EvaluationError", "run_minimize", "Optimizer", "MinimizeMixin"]
+__all__ = ["Proposer", "OptimizationResult", "EvaluationError", "CallbackError", "OptimizationInterrupted",
+           "run_minimize", "Optimizer", "MinimizeMixin", "BATCH_SCHEMES"]
+
+BATCH_SCHEMES = ("sample", "fantasy")
 
 
 class Proposer(Protocol):
@@ -29,15 +37,20 @@ class Proposer(Protocol):
     name: str
     d_max: int | None
 
-    def prepare(self, X: np.ndarray) -> None:
-        """Called once per campaign with the ``(N, d)`` candidates in the unit cube."""
+    def prepare(self, X: np.ndarray) -> Any:
+        """Per-candidate-set state (held by the caller, never stored on the proposer).
 
-    def propose(self, index: np.ndarray, y: np.ndarray, excluded: np.ndarray, q: int,
+        Args:
+            X: ``(N, d)`` candidates in the unit cube.
+        """
+
+    def propose(self, state: Any, index: np.ndarray, y: np.ndarray, excluded: np.ndarray, q: int,
                 rng: np.random.Generator) -> np.ndarray:
         """Next ``q`` distinct candidate indices.
 
         Args:
-            index: ``(t,)`` evaluated indices (t >= 1); y: ``(t,)`` values (lower is better);
+            state: what :meth:`prepare` returned for this candidate set.
+            index: ``(t,)`` evaluated indices (t >= 1); y: ``(t,)`` float64 values (lower is better);
             excluded: ``(N,)`` bool, True for evaluated and pending candidates;
             q: how many; rng: the campaign's random stream.
 
@@ -48,7 +61,7 @@ class Proposer(Protocol):
 
 @dataclass
 class OptimizationResult:
-    """The history of one ``minimize`` run.
+    """The history of one ``minimize`` (or ``maximize``) run, in the objective's own sign.
 
     Attributes:
         indices: ``(t,)`` evaluated candidate indices, in order.
@@ -56,8 +69,9 @@ class OptimizationResult:
         y: ``(t,)`` values returned by ``f``.
         step_times: ``(t,)`` seconds the method spent deciding each point (0 for the
             initial design), excluding the time spent in ``f``.
-        stopped: why the loop ended: ``"budget"``, ``"callback"``, ``"target"`` or ``"time_limit"``.
-        maximize: True when ``y`` is to be maximised (from :meth:`MinimizeMixin.maximize`).
+        stopped: why the loop ended: ``"budget"``, ``"callback"``, ``"target"``,
+            ``"time_limit"``, or ``"error"`` / ``"interrupted"`` (in an exception's ``.result``).
+        maximize: True when ``y`` is to be maximised.
     """
 
     indices: np.ndarray
@@ -68,7 +82,9 @@ class OptimizationResult:
     maximize: bool = False
 
     def _best(self) -> int:
-        return int(np.argmax(self.y) if self.maximize else np.argmin(self.y))
+        if len(self.y) == 0:
+            raise InputError("The result has no evaluations yet, so it has no best point")
+        return int(np.argmin(to_minimized(self.y, self.maximize)))
 
     @property
     def best_index(self) -> int:
@@ -86,39 +102,46 @@ class OptimizationResult:
         return float(self.y[self._best()])
 
 
-class EvaluationError(RuntimeError):
+class EvaluationError(LoopError):
     """``f`` raised or returned a non-finite value. ``.result`` holds every evaluation made before it."""
+
+
+class CallbackError(LoopError):
+    """The callback raised. ``.result`` holds every evaluation made, including the last one."""
+
+
+class OptimizationInterrupted(KeyboardInterrupt):
+    """Ctrl-C (``KeyboardInterrupt``) during ``minimize``; ``.result`` holds every evaluation made.
+
+    A subclass of ``KeyboardInterrupt``, so it still stops a program that does not catch it.
+    """
 
     def __init__(self, message: str, result: OptimizationResult):
         super().__init__(message)
         self.result = result
 
 
-def _check_initial(initial_indices, n_init: int, N: int, budget: int, rng: np.random.Generator) -> list[int]:
-    if initial_indices is None:
-        if not 1 <= n_init <= budget:
-            raise ValueError(f"n_init must be in [1, budget={budget}], got {n_init}")
-        return rng.choice(N, size=n_init, replace=False).tolist()
+def _check_initial(initial_indices, N: int, budget: int) -> list[int]:
     init = list(initial_indices)
     if not init:
-        raise ValueError("initial_indices must not be empty (leave it None for a random start)")
+        raise InputError("initial_indices must not be empty (leave it None for a random start)")
     for i in init:
         if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
-            raise ValueError(f"initial_indices must be integers, got {i!r}")
+            raise InputError(f"initial_indices must be integers, got {i!r}")
     bad = [int(i) for i in init if not 0 <= int(i) < N]
     if bad:
-        raise ValueError(f"initial_indices {bad} out of range [0, {N - 1}]")
+        raise InputError(f"initial_indices {bad} out of range [0, {N - 1}]")
     if len(set(int(i) for i in init)) != len(init):
         dup = sorted({int(i) for i in init if init.count(i) > 1})
-        raise ValueError(f"initial_indices contain repeats: {dup}")
+        raise InputError(f"initial_indices contain repeats: {dup}")
     if len(init) > budget:
-        raise ValueError(f"{len(init)} initial_indices exceed the budget {budget}")
+        raise InputError(f"{len(init)} initial_indices exceed the budget {budget}")
     return [int(i) for i in init]
 
 
 def run_minimize(
     proposer: Proposer,
-    f: Callable[[np.ndarray], float],
+    f: Callable,
     candidates,
     budget: int,
     seed: int | None = None,
@@ -127,59 +150,83 @@ def run_minimize(
     callback: Callable[[OptimizationResult], bool] | None = None,
     target: float | None = None,
     time_limit: float | None = None,
+    maximize: bool = False,
+    by_index: bool = False,
 ) -> OptimizationResult:
-    """Minimise ``f`` over the candidate rows with ``proposer``. See :meth:`Optimizer.minimize`."""
+    """Optimise ``f`` over the candidate rows with ``proposer``: ask, evaluate, tell.
+
+    See :meth:`MinimizeMixin.minimize` for the arguments. Every value (``target``, the
+    callback's result, ``EvaluationError.result``) is in ``f``'s own sign.
+    """
+    from icee_bo.campaign import Campaign
+
     X = as_candidate_array(candidates, getattr(proposer, "d_max", None))
     N = X.shape[0]
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or not 1 <= budget <= N:
-        raise ValueError(f"budget must be an integer in [1, N={N}], got {budget!r}")
+        raise InputError(f"budget must be an integer in [1, N={N}], got {budget!r}")
     if time_limit is not None and not time_limit > 0:
-        raise ValueError(f"time_limit must be positive seconds, got {time_limit!r}")
-    rng = np.random.default_rng(seed)
-    init = _check_initial(initial_indices, n_init, N, budget, rng)
-    t_start = time.perf_counter()
-    proposer.prepare(to_unit_cube(X))
-    prep_time = time.perf_counter() - t_start
+        raise InputError(f"time_limit must be positive seconds, got {time_limit!r}")
+    if target is not None and not (isinstance(target, (int, float, np.number)) and math.isfinite(float(target))):
+        raise InputError(f"target must be a finite number, got {target!r}")
+    if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or not 1 <= n_init <= budget:
+        raise InputError(f"n_init must be an integer in [1, budget={budget}], got {n_init!r}")
+    camp = Campaign(X, maximize=maximize, seed=seed, optimizer=proposer, n_init=n_init)
+    if initial_indices is not None:
+        camp.enqueue(_check_initial(initial_indices, N, budget))
     index: list[int] = []
     ys: list[float] = []
     times: list[float] = []
-    excluded = np.zeros(N, dtype=bool)
 
-    def result(stopped: str = "budget") -> OptimizationResult:
+    def result(stopped: str) -> OptimizationResult:
         idx = np.array(index, dtype=np.int64)
         return OptimizationResult(indices=idx, x=X[idx], y=np.array(ys, dtype=np.float64),
-                                  step_times=np.array(times), stopped=stopped)
+                                  step_times=np.array(times), stopped=stopped, maximize=bool(maximize))
 
+    t_start = time.perf_counter()
     stopped = "budget"
     while len(index) < budget:
         k = len(index)
         t0 = time.perf_counter()
-        if k < len(init):
-            a = init[k]
-        else:
-            a = int(proposer.propose(np.array(index), np.array(ys), excluded, 1, rng)[0])
-            if excluded[a]:
-                raise RuntimeError(f"{proposer.name} proposed index {a}, which is already evaluated")
-        dt = time.perf_counter() - t0 + (prep_time if k == len(init) else 0.0)
         try:
-            value = f(X[a].copy())
-            value = float(value)
+            a, proposed = camp._ask_one()
+        except (DecisionError, KeyboardInterrupt) as e:
+            res = result("error" if isinstance(e, DecisionError) else "interrupted")
+            if isinstance(e, KeyboardInterrupt):
+                raise OptimizationInterrupted(f"interrupted while deciding evaluation {k + 1}; the {k} "
+                                              "evaluations made are in .result", res) from e
+            e.result = res
+            raise
+        dt = time.perf_counter() - t0 if proposed else 0.0
+        try:
+            value = float(f(a if by_index else X[a].copy()))
+        except KeyboardInterrupt as e:
+            raise OptimizationInterrupted(f"interrupted in f at candidate {a} (evaluation {k + 1}); the {k} "
+                                          "earlier evaluations are in .result", result("interrupted")) from e
         except Exception as e:
             raise EvaluationError(f"f raised {type(e).__name__} at candidate {a} (evaluation {k + 1}): {e}; "
                                   f"the {k} earlier evaluations are in .result", result("error")) from e
         if not math.isfinite(value):
             raise EvaluationError(f"f returned {value} at candidate {a} (evaluation {k + 1}); "
                                   f"the {k} earlier evaluations are in .result", result("error"))
+        camp.tell(a, value)
         index.append(a)
         ys.append(value)
         times.append(dt)
-        excluded[a] = True
-        if target is not None and value <= target:
+        if target is not None and to_minimized(value, maximize) <= to_minimized(float(target), maximize):
             stopped = "target"
             break
-        if callback is not None and callback(result("callback")):
-            stopped = "callback"
-            break
+        if callback is not None:
+            try:
+                stop = callback(result("callback"))
+            except KeyboardInterrupt as e:
+                raise OptimizationInterrupted("interrupted in the callback; every evaluation made is in .result",
+                                              result("interrupted")) from e
+            except Exception as e:
+                raise CallbackError(f"the callback raised {type(e).__name__} after evaluation {k + 1}: {e}; "
+                                    "every evaluation made is in .result", result("error")) from e
+            if stop:
+                stopped = "callback"
+                break
         if time_limit is not None and time.perf_counter() - t_start > time_limit:
             stopped = "time_limit"
             break
@@ -190,26 +237,32 @@ class MinimizeMixin:
     """Gives a proposer the one-call ``minimize`` (and ``maximize``) API."""
 
     def minimize(self, f, candidates, budget: int, seed: int | None = None, initial_indices=None, n_init: int = 1,
-                 callback=None, target: float | None = None, time_limit: float | None = None) -> OptimizationResult:
+                 callback=None, target: float | None = None, time_limit: float | None = None,
+                 by_index: bool = False) -> OptimizationResult:
         """Minimise ``f`` over a discrete candidate set.
 
         Args:
-            f: called with one candidate row (``(d,)`` numpy array), returns a real number.
+            f: called with one candidate row (``(d,)`` numpy array), or with its index when
+                ``by_index=True`` (e.g. a table look-up), returns a real number.
             candidates: ``(N, d)`` array-like (numpy, torch, nested lists).
             budget: number of evaluations, ``1 <= budget <= N``; no candidate is evaluated twice.
             seed: makes the whole trajectory reproducible.
             initial_indices: explicit initial design, evaluated first in this order.
             n_init: random initial points when ``initial_indices`` is None.
             callback: called with the result so far after each evaluation; return True to stop.
-            target: stop as soon as a value ``<= target`` is found.
+            target: stop as soon as a value at least this good is found.
             time_limit: stop after this many seconds of wall-clock.
+            by_index: call ``f`` with the candidate's index instead of its row.
 
         Returns:
             :class:`OptimizationResult`.
 
         Raises:
-            ValueError: bad candidates, budget or initial indices.
+            InputError: (a ``ValueError``) bad candidates, budget, target or initial indices.
             EvaluationError: ``f`` raised or returned NaN/inf; ``.result`` has the history so far.
+            CallbackError: the callback raised; ``.result`` has the history so far.
+            OptimizationInterrupted: (a ``KeyboardInterrupt``) Ctrl-C; ``.result`` has the history so far.
+            DecisionError: the method's scores were not finite; ``.result`` has the history so far.
 
         Example:
             >>> import numpy as np
@@ -220,29 +273,37 @@ class MinimizeMixin:
             20
         """
         return run_minimize(self, f, candidates, budget, seed=seed, initial_indices=initial_indices, n_init=n_init,
-                            callback=callback, target=target, time_limit=time_limit)
+                            callback=callback, target=target, time_limit=time_limit, by_index=by_index)
 
-    def maximize(self, f, candidates, budget: int, **kwargs) -> OptimizationResult:
-        """Maximise ``f``: ``minimize(-f)``, with ``y`` of the result in ``f``'s own sign."""
-        res = self.minimize(lambda x: -float(f(x)), candidates, budget, **kwargs)
-        res.y, res.maximize = -res.y, True
-        return res
+    def maximize(self, f, candidates, budget: int, seed: int | None = None, initial_indices=None, n_init: int = 1,
+                 callback=None, target: float | None = None, time_limit: float | None = None,
+                 by_index: bool = False) -> OptimizationResult:
+        """Maximise ``f``; as :meth:`minimize`, with ``target``, the callback's result, the
+        result and ``EvaluationError.result`` all in ``f``'s own sign (stop once ``y >= target``)."""
+        return run_minimize(self, f, candidates, budget, seed=seed, initial_indices=initial_indices, n_init=n_init,
+                            callback=callback, target=target, time_limit=time_limit, maximize=True, by_index=by_index)
 
 
 class Optimizer(MinimizeMixin):
     """ICEE: propose the next candidate with one forward pass of a pretrained transformer.
 
+    The optimiser holds only the model and its settings; the per-candidate-set state
+    (:class:`~icee_bo.decision.CandidateScorer`) is returned by :meth:`prepare` and held by
+    whoever runs the campaign, so one optimiser serves any number of campaigns.
+
     Args:
         model: an :class:`ICEEModel`, a checkpoint folder, or None for the shipped default.
-        mode: ``"greedy"`` (argmax of the policy, the default: lower regret in our
-            benchmarks) or ``"sample"`` (draw from ``p(a | c=1, H) ∝ PI(a | H)``, the paper's).
+        mode: ``"greedy"`` (argmax of the scores, the default) or ``"sample"`` (draw
+            ``a ∝ exp(score)``: for ``acquisition="pi"`` this is the paper's ``p(a | c=1, H) ∝ PI``).
+        acquisition: what the scores rank by: ``"pi"`` (the ICEE policy, ``log p(a | c=1, H)``)
+            or ``"ei"`` (the model's expected-improvement head, where it has one). Default: the
+            model's own recommended rule (``model.cfg.acquisition``).
         batch: how ``q > 1`` points are proposed: ``"sample"`` (the default: draw q points
-            from the policy ``p(a | c=1, H)`` without replacement, in either mode; lowest regret
-            per round at q = 4 and 16 in our batch study) or ``"fantasy"`` (choose one point at a
-            time in ``mode``, conditioning on each chosen or pending point with the incumbent value
-            imputed).
+            from the scores' distribution without replacement, in either mode) or ``"fantasy"``
+            (choose one point at a time in ``mode``, conditioning on each chosen or pending point
+            with the incumbent value imputed).
         device: torch device for the model.
-        chunk: candidates scored per forward pass (memory bound for large N).
+        chunk: candidates scored per forward pass (memory bound for large N), a positive integer.
 
     Example:
         >>> from icee_bo import Optimizer
@@ -251,38 +312,43 @@ class Optimizer(MinimizeMixin):
         8
     """
 
-    name = "icee"
-
-    def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", batch: str = "sample",
-                 device: str = "cpu", chunk: int = 16384):
+    def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,
+                 batch: str = "sample", device: str = "cpu", chunk: int = 16384):
         if mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        if batch not in ("fantasy", "sample"):
-            raise ValueError(f"batch must be 'fantasy' or 'sample', got {batch!r}")
+            raise InputError(f"mode must be one of {MODES}, got {mode!r}")
+        if batch not in BATCH_SCHEMES:
+            raise InputError(f"batch must be one of {BATCH_SCHEMES}, got {batch!r}")
+        if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+            raise InputError(f"chunk must be a positive integer, got {chunk!r}")
         self.model = model if isinstance(model, ICEEModel) else load_model(model, device=device)
         self.model = self.model.to(device).eval()
-        self.mode, self.batch, self.chunk = mode, batch, chunk
-        self.name = f"icee-{mode}"
+        acquisition = self.model.cfg.acquisition if acquisition is None else acquisition
+        if acquisition not in self.model.cfg.acquisitions:
+            raise InputError(f"acquisition must be one of {self.model.cfg.acquisitions} for this model, got {acquisition!r}")
+        self.mode, self.acquisition, self.batch, self.chunk = mode, acquisition, batch, int(chunk)
         self.d_max = self.model.cfg.d_max
-        self._scorer: CandidateScorer | None = None
+
+    @property
+    def name(self) -> str:
+        return f"icee-{self.mode}" + ("" if self.acquisition == "pi" else f"-{self.acquisition}")
 
     @classmethod
     def from_checkpoint(cls, folder: str, **kwargs) -> "Optimizer":
         """An optimiser with the model saved in ``folder`` (e.g. ``runs/my_model`` or ``runs/my_model/best``)."""
         return cls(model=load_model(folder, device=kwargs.get("device", "cpu")), **kwargs)
 
-    def prepare(self, X: np.ndarray) -> None:
-        """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube."""
-        self._scorer = CandidateScorer(self.model, torch.as_tensor(X, dtype=torch.float32).unsqueeze(0), chunk=self.chunk)
+    def prepare(self, X: np.ndarray) -> CandidateScorer:
+        """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube. Returns the campaign's state."""
+        p = next(self.model.parameters())
+        return CandidateScorer(self.model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0),
+                               chunk=self.chunk, acquisition=self.acquisition)
 
-    def log_scores(self, index: np.ndarray, y: np.ndarray) -> torch.Tensor:
-        """``(N,)`` ``log p(a | c=1, H)`` up to a constant (the policy's log-probabilities)."""
-        if self._scorer is None:
-            raise RuntimeError("call prepare(X) first")
+    def log_scores(self, state: CandidateScorer, index: np.ndarray, y: np.ndarray) -> torch.Tensor:
+        """``(N,)`` log-scores of every candidate (``log p(a | c=1, H)`` up to a constant, or ``log EI``)."""
         idx = torch.as_tensor(np.asarray(index), dtype=torch.long).view(1, -1)
-        return self._scorer.log_scores(idx, torch.as_tensor(np.asarray(y), dtype=torch.float32).view(1, -1))[0]
+        return state.log_scores(idx, torch.as_tensor(np.asarray(y, dtype=np.float64)).view(1, -1))[0]
 
-    def propose(self, index, y, excluded, q, rng):
+    def propose(self, state, index, y, excluded, q, rng):
         """See :class:`Proposer`. Pending points (excluded but not in ``index``) are never proposed;
         with ``batch="fantasy"`` they are also fantasised at the incumbent value."""
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
@@ -290,17 +356,15 @@ class Optimizer(MinimizeMixin):
         index = np.asarray(index, dtype=np.int64)
         y = np.asarray(y, dtype=np.float64)
         if self.batch == "sample" and q > 1:
-            # q draws from p(a | c=1, H) without replacement, whatever the single-point mode
-            return choose(self.log_scores(index, y).view(1, -1), excl, "sample", gen, q)[0].numpy()
+            # q draws from exp(score) without replacement, whatever the single-point mode
+            return choose(self.log_scores(state, index, y).view(1, -1), excl, "sample", gen, q)[0].numpy()
         pending = np.setdiff1d(np.nonzero(np.asarray(excluded))[0], index)
-        hist_i = np.concatenate([index, pending])
-        hist_y = np.concatenate([y, np.full(len(pending), y.min())])
+        hist_i, hist_y = fantasy_history(index, y, pending)
         chosen: list[int] = []
         excl = excl.clone()
         for _ in range(q):
-            a = int(choose(self.log_scores(hist_i, hist_y).view(1, -1), excl, self.mode, gen, 1)[0, 0])
+            a = int(choose(self.log_scores(state, hist_i, hist_y).view(1, -1), excl, self.mode, gen, 1)[0, 0])
             chosen.append(a)
             excl[0, a] = True
-            hist_i = np.append(hist_i, a)
-            hist_y = np.append(hist_y, y.min())
+            hist_i, hist_y = fantasy_history(hist_i, hist_y, [a])
         return np.array(chosen, dtype=np.int64)

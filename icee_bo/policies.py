@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import torch
 
 from icee_bo.priors import TaskBatch
+from icee_bo.errors import ConfigError
 
 __all__ = ["PolicyConfig", "Trajectories", "rollout", "BASE_POLICIES"]
 
@@ -45,17 +46,17 @@ class PolicyConfig:
 
     def __post_init__(self) -> None:
         if len(self.weights) != len(BASE_POLICIES) or min(self.weights) < 0 or sum(self.weights) <= 0:
-            raise ValueError(
+            raise ConfigError(
                 f"weights must be {len(BASE_POLICIES)} non-negative numbers for {BASE_POLICIES}, "
                 f"got {self.weights}"
             )
         lo, hi = self.epsilon_range
         if not 0.0 <= lo <= hi <= 1.0:
-            raise ValueError(f"epsilon_range must satisfy 0 <= low <= high <= 1, got {self.epsilon_range}")
+            raise ConfigError(f"epsilon_range must satisfy 0 <= low <= high <= 1, got {self.epsilon_range}")
         for name in ("sigma_range", "temperature_range"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
-                raise ValueError(f"{name} must satisfy 0 < low <= high, got {(lo, hi)}")
+                raise ConfigError(f"{name} must satisfy 0 < low <= high, got {(lo, hi)}")
 
 
 @dataclass
@@ -94,7 +95,7 @@ def rollout(tasks: TaskBatch, cfg: PolicyConfig, T: int, gen: torch.Generator) -
     x, f, y = tasks.x, tasks.f, tasks.y
     B, N, _ = x.shape
     if T > N:
-        raise ValueError(f"Trajectory length {T=} exceeds the number of candidates {N=}")
+        raise ConfigError(f"Trajectory length {T=} exceeds the number of candidates {N=}")
     kind = torch.multinomial(torch.tensor(cfg.weights, dtype=torch.float32), B, replacement=True, generator=gen)
     eps = cfg.epsilon_range[0] + torch.rand(B, generator=gen) * (cfg.epsilon_range[1] - cfg.epsilon_range[0])
     sigma = _log_uniform(*cfg.sigma_range, B, gen) * tasks.d.float().sqrt()

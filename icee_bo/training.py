@@ -21,11 +21,11 @@ Objectives (``TrainConfig.objective``):
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
 import time
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
@@ -34,114 +34,17 @@ import torch.nn.functional as F
 
 from icee_bo.checkpoints import load_model, save_model
 from icee_bo.config import TrainConfig, config_to_dict, dump_config
+from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
 from icee_bo.decision import CandidateScorer, choose
-from icee_bo.labels import importance_weights, improvement_targets, return_to_go
+from icee_bo.errors import TrainingError
 from icee_bo.model import ICEEModel
-from icee_bo.policies import rollout
-from icee_bo.priors import TaskBatch, sample_gp_tasks
+from icee_bo.priors import GPPrior
+from icee_bo.errors import InputError
 
-__all__ = ["Batch", "make_batch", "batch_loss", "validation_regret", "train", "TrainingError", "data_generator"]
+__all__ = ["batch_loss", "validation_auc", "train", "TrainingError"]
 
 TRAINER_STATE = "trainer_state.pt"
 METRICS = "metrics.jsonl"
-
-
-class TrainingError(RuntimeError):
-    """Training cannot go on (e.g. a non-finite loss)."""
-
-
-@dataclass
-class Batch:
-    """S = B * prefixes training sequences.
-
-    Attributes:
-        xh: ``(S, T, D)`` history points; yh: ``(S, T)`` values; valid: ``(S, T)`` mask;
-        d: ``(S,)``; xq: ``(S, Q, D)`` query candidates; q_valid: ``(S, Q)``;
-        target: ``(S, Q)`` dense labels (dense objective); action: ``(S,)`` position in the
-        queries of the action taken (sparse; queries are then all candidates);
-        c: ``(S,)`` its return-to-go; weight: ``(S,)`` its importance weight.
-    """
-
-    xh: torch.Tensor
-    yh: torch.Tensor
-    valid: torch.Tensor
-    d: torch.Tensor
-    xq: torch.Tensor
-    q_valid: torch.Tensor
-    target: torch.Tensor | None = None
-    action: torch.Tensor | None = None
-    c: torch.Tensor | None = None
-    weight: torch.Tensor | None = None
-
-    def to(self, device) -> "Batch":
-        return Batch(**{k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in self.__dict__.items()})
-
-    def rows(self, sl: slice) -> "Batch":
-        return Batch(**{k: (v[sl] if isinstance(v, torch.Tensor) else v) for k, v in self.__dict__.items()})
-
-
-def data_generator(seed: int, step: int) -> torch.Generator:
-    """The random stream of training step ``step``: a function of (seed, step) only."""
-    return torch.Generator().manual_seed((seed * 1_000_003 + step) % (2**63 - 1))
-
-
-TaskSampler = Callable[[int, int, torch.Generator], TaskBatch]  # (batch_size, n, gen) -> tasks
-
-
-def make_batch(cfg: TrainConfig, step: int, sampler: TaskSampler | None = None) -> Batch:
-    """Build step ``step``'s batch (deterministic in (cfg.seed, step)).
-
-    Args:
-        cfg: training config.
-        step: the step; seeds the data.
-        sampler: draws the tasks, ``(batch_size, n, gen) -> TaskBatch``; default the GP
-            prior ``cfg.prior`` (a :class:`~icee_bo.priors.TablePrior` is another).
-    """
-    gen = data_generator(cfg.seed, step)
-    n = int(torch.randint(cfg.n_range[0], cfg.n_range[1] + 1, (1,), generator=gen))
-    if sampler is None:
-        tasks = sample_gp_tasks(cfg.prior, cfg.batch_size, n, gen)
-    else:
-        tasks = sampler(cfg.batch_size, n, gen)
-        n = tasks.x.shape[1]
-    B, N, D = tasks.x.shape
-    P = cfg.prefixes
-    # this step's longest history: t_max, t_max/2 or t_max/4 (short steps are cheap)
-    frac = (1.0, 0.5, 0.25)[int(torch.multinomial(torch.tensor([0.3, 0.4, 0.3]), 1, generator=gen))]
-    t_cap = max(1, min(round(cfg.t_max * frac), N - 1))
-    # history lengths in [1, t_cap], skewed towards short histories
-    t = 1 + torch.floor((t_cap - 1) * torch.rand(B, P, generator=gen) ** 1.2).long()  # (B, P)
-    T = int(t.max())
-    traj = rollout(tasks, cfg.policy, T + 1, gen)  # one more step: the sparse objective's action
-    hist = traj.index[:, :T]  # (B, T)
-    xh = tasks.x.gather(1, hist.unsqueeze(-1).expand(-1, -1, D))  # (B, T, D)
-    valid = torch.arange(T).view(1, 1, T) < t.unsqueeze(-1)  # (B, P, T)
-    S = B * P
-    rep = lambda v: v.unsqueeze(1).expand(B, P, *v.shape[1:]).reshape(S, *v.shape[1:])  # (B, ...) -> (S, ...)
-    yh = traj.y[:, :T]
-    incumbent = torch.where(valid, yh.unsqueeze(1), math.inf).min(-1).values  # (B, P)
-    evaluated = torch.zeros(B, P, N, dtype=torch.bool)
-    evaluated.scatter_(2, hist.unsqueeze(1).expand(B, P, T), valid)
-    batch = Batch(xh=rep(xh), yh=rep(yh), valid=valid.reshape(S, T), d=rep(tasks.d), xq=None, q_valid=None)
-    if cfg.objective == "dense":
-        Q = min(cfg.queries, N)
-        keys = torch.rand(B, P, N, generator=gen).masked_fill(evaluated, 2.0)
-        qi = keys.topk(Q, dim=-1, largest=False).indices  # (B, P, Q) uniform among unevaluated
-        batch.q_valid = (keys.gather(-1, qi) < 2.0).reshape(S, Q)
-        batch.xq = tasks.x.unsqueeze(1).expand(B, P, N, D).gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
-        targets = improvement_targets(tasks.y.unsqueeze(1).expand(B, P, N), incumbent)  # (B, P, N)
-        batch.target = targets.gather(-1, qi).reshape(S, Q)
-    else:
-        batch.xq = rep(tasks.x)
-        batch.q_valid = ~evaluated.reshape(S, N)
-        batch.action = traj.index.gather(1, t).reshape(S)  # the (t+1)-th action
-        batch.c = return_to_go(traj.y).gather(1, t).reshape(S)
-        prob = traj.prob.gather(1, t)
-        if cfg.weighting == "importance":
-            batch.weight = importance_weights(prob, traj.n_remaining.gather(1, t)).reshape(S)
-        else:
-            batch.weight = torch.ones(S)
-    return batch
 
 
 def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> torch.Tensor:
@@ -154,39 +57,58 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
     q = model.embed_candidates(batch.xq, batch.d)
     logits = model.score(q, batch.xq, memory, key_mask, batch.xh, batch.d)  # (S, Q, 2)
     if cfg.objective == "dense":
+        Q = batch.target.shape[1]
         bce = F.binary_cross_entropy_with_logits(logits[..., 0], batch.target, reduction="none")
-        return (bce * batch.q_valid).sum() / (denom * batch.target.shape[1])
+        loss = (bce * batch.q_valid).sum() / (denom * Q)
+        if model.cfg.ei_head:  # weighted squared error of the EI estimate (module docstring of icee_bo.data)
+            err = (model.expected_improvement(logits) - batch.improvement).square() * batch.q_valid
+            loss = loss + cfg.ei_weight * (err.sum(1) * batch.imp_weight).sum() / (denom * Q)
+        return loss
     # sparse: logits[..., 0] for c=1, logits[..., 1] for c=0
     lg = torch.where(batch.c.view(-1, 1) == 1, logits[..., 0], logits[..., 1]).masked_fill(~batch.q_valid, -math.inf)
     nll = -torch.log_softmax(lg, dim=-1).gather(1, batch.action.view(-1, 1)).squeeze(1)
     return (batch.weight * nll).sum() / denom
 
 
-def validation_regret(model: ICEEModel, cfg: TrainConfig, n: int = 512, mode: str = "greedy",
-                      sampler: TaskSampler | None = None) -> float:
-    """Mean normalised regret after ``cfg.val_budget`` evaluations on held-out tasks.
+def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | None = None,
+                   acquisition: str = "pi", mode: str = "greedy") -> float:
+    """Mean normalised regret over budgets 5..``cfg.val_budget`` (area under the regret curve).
 
-    The tasks come from a stream no training step uses (from ``sampler`` if given, else
-    the GP prior); every task starts from one random point.
+    A fixed set of ``cfg.val_tasks`` tasks with ``cfg.val_n`` candidates each, from a stream no
+    training step uses (from ``sampler`` if given, else the GP prior ``cfg.prior``); the
+    dimension cycles through ``prior.d_min..d_max`` for GP tasks. Every task starts from one
+    random point.
     """
     gen = torch.Generator().manual_seed(cfg.seed + 987_654_321)
-    tasks = sample_gp_tasks(cfg.prior, cfg.val_tasks, n, gen) if sampler is None else sampler(cfg.val_tasks, n, gen)
+    if sampler is None:
+        p = cfg.prior
+        parts = []
+        dims = list(range(p.d_min, p.d_max + 1))
+        for k, d in enumerate(dims):  # an equal share of tasks per dimension
+            count = cfg.val_tasks // len(dims) + (k < cfg.val_tasks % len(dims))
+            if count:
+                parts.append(GPPrior(dataclasses.replace(p, d_min=d, d_max=d))(count, cfg.val_n, gen))
+        tasks = type(parts[0])(**{f.name: torch.cat([getattr(t, f.name) for t in parts]) for f in dataclasses.fields(parts[0])})
+    else:
+        tasks = sampler(cfg.val_tasks, cfg.val_n, gen)
     n = tasks.x.shape[1]
-    B = cfg.val_tasks
-    scorer = CandidateScorer(model, tasks.x, d=tasks.d)
+    B = tasks.x.shape[0]
+    scorer = CandidateScorer(model, tasks.x, d=tasks.d, acquisition=acquisition)
     first = torch.randint(0, n, (B, 1), generator=gen)
     index = first
     excluded = torch.zeros(B, n, dtype=torch.bool).scatter_(1, first, True)
-    for _ in range(min(cfg.val_budget, n) - 1):
+    budget = min(cfg.val_budget, n)
+    for _ in range(budget - 1):
         s = scorer.log_scores(index, tasks.y.gather(1, index))
         a = choose(s, excluded, mode, gen)
         excluded.scatter_(1, a, True)
         index = torch.cat([index, a], 1)
-    f = tasks.f
-    best = f.gather(1, index).min(1).values
-    lo, hi = f.min(1).values, f.max(1).values
+    f = tasks.f.double()
+    best = torch.cummin(f.gather(1, index), 1).values  # (B, budget)
+    lo, hi = f.min(1, keepdim=True).values, f.max(1, keepdim=True).values
+    regret = (best - lo) / (hi - lo).clamp_min(1e-12)
     model.train()
-    return float(((best - lo) / (hi - lo)).mean())
+    return float(regret[:, min(4, budget - 1):].mean())
 
 
 class _Objective(torch.nn.Module):
@@ -222,15 +144,14 @@ def train(
     device: str = "cpu",
     time_limit_s: float | None = None,
     progress: bool = True,
-    sampler: TaskSampler | None = None,
-    batch_fn: Callable[[int], "Batch"] | None = None,
-    stop_after: int | None = None,
+    source: BatchSource | None = None,
     val_sampler: TaskSampler | None = None,
+    stop_after: int | None = None,
 ) -> dict:
     """Train (or resume training) a model; checkpoints and metrics go to ``out``.
 
     Writes ``out/model.safetensors`` + ``config.json`` (latest), ``out/best/`` (best
-    validation regret), ``out/trainer_state.pt`` (optimiser state, read back with
+    validation AUC), ``out/trainer_state.pt`` (optimiser state, read back with
     ``weights_only=True``), ``out/metrics.jsonl`` and ``out/train_config.toml``.
     Under ``torchrun`` each rank takes an equal share of every global batch and DDP
     averages the gradients; rank 0 writes the files.
@@ -242,23 +163,24 @@ def train(
         device: ``"cpu"`` or ``"cuda"`` (bf16 autocast on CUDA).
         time_limit_s: stop (with a checkpoint) after this many seconds.
         progress: show a progress bar.
-        sampler: task sampler replacing the GP prior (e.g. a table prior).
-        batch_fn: step -> :class:`Batch`, replacing :func:`make_batch` altogether (e.g.
-            batches of logged trajectories, :func:`icee_bo.logs.logged_batch`).
-        val_sampler: task sampler for validation (default ``sampler``, else the GP prior).
+        source: the training data, ``step -> Batch`` (default
+            ``icee_bo.data.prior_batches(cfg)``, the GP prior ``cfg.prior``; a table prior is
+            ``prior_batches(cfg, TablePrior(...))``, logs are ``logged_batches(logs, cfg)``).
+        val_sampler: task sampler for validation (default the GP prior ``cfg.prior``).
         stop_after: stop (with a checkpoint) once this many steps are done, as an
             interruption would; the schedule still follows ``cfg.steps``.
 
     Returns:
-        Summary dict: steps done, last loss, best validation regret, throughput.
+        Summary dict: steps done, last loss, best validation AUC, throughput.
 
     Raises:
         TrainingError: on a non-finite loss; the last good checkpoint stays in ``out``.
     """
     out = Path(out)
+    source = source if source is not None else prior_batches(cfg)
     rank, world = _dist()
     if cfg.batch_size % world:
-        raise ValueError(f"batch_size={cfg.batch_size} must be divisible by the world size {world}")
+        raise InputError(f"batch_size={cfg.batch_size} must be divisible by the world size {world}")
     dev = torch.device(device)
     start = 0
     if resume and (out / TRAINER_STATE).is_file():
@@ -314,7 +236,7 @@ def train(
     try:
         for step in range(start, cfg.steps):
             ta = time.time()
-            full = batch_fn(step) if batch_fn is not None else make_batch(cfg, step, sampler)
+            full = source(step)
             batch = full.rows(slice(rank * shard, (rank + 1) * shard)).to(dev)
             tb = time.time()
             with autocast:
@@ -343,11 +265,13 @@ def train(
                 record = {"step": done, "loss": loss_val, "lr": sched.get_last_lr()[0], "seq_per_s": seqs / el,
                           "data_share": data_time / el, "elapsed_s": time.time() - t0}
             if rank == 0 and (done % cfg.val_every == 0 or done == cfg.steps):
-                val = validation_regret(model, cfg, sampler=val_sampler or sampler)
-                record = {**(record or {"step": done, "loss": loss_val}), "val_regret": val}
+                aucs = {a: validation_auc(model, cfg, sampler=val_sampler, acquisition=a) for a in model.cfg.acquisitions}
+                val = aucs[model.cfg.acquisition]
+                record = {**(record or {"step": done, "loss": loss_val}), "val_auc": val,
+                          **{f"val_auc_{a}": v for a, v in aucs.items()}}
                 if val < best_val:
                     best_val = val
-                    save_model(out / "best", model, {**extra, "step": done, "val_regret": val})
+                    save_model(out / "best", model, {**extra, "step": done, "val_auc": val})
             if rank == 0 and record is not None:
                 metrics.write(json.dumps(record) + "\n")
                 metrics.flush()
@@ -355,7 +279,7 @@ def train(
                 bar.update(1)
                 if record is not None:
                     bar.set_postfix(loss=f"{loss_val:.4f}", seq_s=f"{record.get('seq_per_s', 0):.0f}",
-                                    val=f"{record.get('val_regret', math.nan):.4f}")
+                                    val=f"{record.get('val_auc', math.nan):.4f}")
             step = done
             if time.time() - last_ckpt > cfg.checkpoint_every_s:
                 checkpoint(done)
@@ -371,4 +295,4 @@ def train(
         if metrics is not None:
             metrics.close()
     el = max(1e-9, data_time + model_time)
-    return {"steps": step, "loss": loss_val, "best_val_regret": best_val, "seq_per_s": seqs / el, "data_share": data_time / el}
+    return {"steps": step, "loss": loss_val, "best_val_auc": best_val, "seq_per_s": seqs / el, "data_share": data_time / el}

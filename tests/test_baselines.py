@@ -15,8 +15,8 @@ def test_botorch_adapter_picks_the_same_point(tiny_model):
     opt = Optimizer(model=tiny_model, mode="greedy")
     excluded = np.zeros(300, dtype=bool)
     excluded[index] = True
-    opt.prepare(to_unit_cube(X))
-    expected = int(opt.propose(index, y, excluded, 1, np.random.default_rng(0))[0])
+    state = opt.prepare(to_unit_cube(X))
+    expected = int(opt.propose(state, index, y, excluded, 1, np.random.default_rng(0))[0])
     acq = ICEEAcquisition(opt, X, index, y)
     free = np.nonzero(~excluded)[0]
     x, _ = optimize_acqf_discrete(acq, q=1, choices=torch.as_tensor(X[free]))

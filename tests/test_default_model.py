@@ -5,13 +5,13 @@ import numpy as np
 from icee_bo import Optimizer
 from icee_bo.baselines import RandomSearch
 from icee_bo.benchmarks import build_tasks, initial_indices, make_task, regret_curves
-from icee_bo.checkpoints import default_model_path
+from icee_bo.checkpoints import FORMAT_VERSION, default_model_path
 
 
 def test_shipped_model_is_small_and_versioned():
     folder = default_model_path()
     assert (folder / "model.safetensors").stat().st_size < 20 * 2**20
-    assert json.loads((folder / "config.json").read_text())["format_version"] == 1
+    assert json.loads((folder / "config.json").read_text())["format_version"] == FORMAT_VERSION
 
 
 def test_shipped_model_beats_random_search_on_gp_functions():

@@ -9,7 +9,7 @@ import tomllib
 import pytest
 import torch
 
-from icee_bo import training
+from icee_bo import data, training
 from icee_bo.checkpoints import CheckpointError, load_model, save_model
 from icee_bo.config import TrainConfig, config_from_dict, dump_config, load_config
 from icee_bo.model import ICEEModel, ModelConfig
@@ -19,7 +19,7 @@ TINY = TrainConfig(
     prior=GPPriorConfig(d_min=1, d_max=2),
     model=ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=1),
     steps=40, batch_size=8, prefixes=2, queries=32, n_range=(48, 64), t_max=12,
-    lr=3e-3, warmup=5, val_every=1000, val_tasks=4, val_budget=5, checkpoint_every_s=1e9,
+    lr=3e-3, warmup=5, val_every=1000, val_tasks=4, val_n=32, val_budget=5, checkpoint_every_s=1e9,
 )
 
 
@@ -46,14 +46,14 @@ def test_config_errors_name_the_key():
 
 
 def test_batch_is_deterministic_in_seed_and_step():
-    a, b = training.make_batch(TINY, 7), training.make_batch(TINY, 7)
+    a, b = data.make_batch(TINY, 7), data.make_batch(TINY, 7)
     assert torch.equal(a.xh, b.xh) and torch.equal(a.target, b.target)
-    assert not torch.equal(training.make_batch(TINY, 8).xq, a.xq)
+    assert not torch.equal(data.make_batch(TINY, 8).xq, a.xq)
 
 
 def _held_out_loss(model, cfg):
     with torch.no_grad():
-        return sum(float(training.batch_loss(model, training.make_batch(cfg, 10**6 + i), cfg, cfg.batch_size * cfg.prefixes))
+        return sum(float(training.batch_loss(model, data.make_batch(cfg, 10**6 + i), cfg, cfg.batch_size * cfg.prefixes))
                    for i in range(8)) / 8
 
 

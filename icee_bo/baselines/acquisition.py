@@ -1,8 +1,12 @@
 """BoTorch interop: the learned policy as a BoTorch ``AcquisitionFunction``.
 
-``ICEEAcquisition`` scores the rows of a fixed candidate set with ICEE's
-``log p(a | c=1, H)`` (up to a constant), so ``botorch.optim.optimize_acqf_discrete``
-picks the same point as ``Optimizer(mode="greedy")``.
+``ICEEAcquisition`` scores rows (in the candidate set's original units) with the
+optimiser's log-scores (``log p(a | c=1, H)`` up to a constant, or ``log EI``), so
+``botorch.optim.optimize_acqf_discrete`` picks the same point as ``Optimizer(mode="greedy")``.
+A candidate's score does not depend on the other candidates, so any row can be scored,
+not only rows of the set; the set fixes the unit-cube scaling and the history.
+Pending points (``X_pending``, set by ``optimize_acqf_discrete`` for ``q > 1``) join the
+history at the incumbent value, as in ``Optimizer(batch="fantasy")``.
 """
 
 from __future__ import annotations
@@ -12,40 +16,56 @@ import torch
 from botorch.acquisition import AcquisitionFunction
 
 from icee_bo.candidates import as_candidate_array, to_unit_cube
+from icee_bo.decision import fantasy_history
+from icee_bo.errors import InputError
 
 __all__ = ["ICEEAcquisition"]
 
 
 class ICEEAcquisition(AcquisitionFunction):
-    """ICEE scores as an acquisition function over a discrete candidate set.
+    """ICEE scores as an acquisition function.
 
     Args:
-        optimizer: an :class:`~icee_bo.Optimizer`.
+        optimizer: an :class:`~icee_bo.Optimizer` (not modified; it may serve other campaigns).
         candidates: ``(N, d)`` the candidate set, in original units.
         index: ``(t,)`` evaluated candidate indices; y: ``(t,)`` their values (lower is better).
+        X_pending: ``(p, d)`` points asked but not yet evaluated (original units), or None.
 
-    ``forward`` takes ``(b, 1, d)`` rows of ``candidates`` (original units) and returns
-    ``(b,)`` scores; a row that is not in the candidate set raises ``ValueError``.
+    ``forward`` takes ``(b, 1, d)`` rows (original units) and returns ``(b,)`` scores.
 
     Example:
         >>> from botorch.optim import optimize_acqf_discrete  # doctest: +SKIP
         >>> acq = ICEEAcquisition(Optimizer(), X, index, y)  # doctest: +SKIP
-        >>> x, _ = optimize_acqf_discrete(acq, q=1, choices=torch.as_tensor(X[free]))  # doctest: +SKIP
+        >>> x, _ = optimize_acqf_discrete(acq, q=4, choices=torch.as_tensor(X[free]))  # doctest: +SKIP
     """
 
-    def __init__(self, optimizer, candidates, index, y):
+    def __init__(self, optimizer, candidates, index, y, X_pending=None):
         super().__init__(model=None)
-        X = as_candidate_array(candidates, optimizer.d_max)
-        optimizer.prepare(to_unit_cube(X))
-        self._scores = optimizer.log_scores(np.asarray(index), np.asarray(y, dtype=np.float64)).double()
-        self._row = {X[i].tobytes(): i for i in range(len(X))}
+        self.optimizer = optimizer
+        self._X = as_candidate_array(candidates, optimizer.d_max)
+        index = np.asarray(index, dtype=np.int64)
+        y = np.asarray(y, dtype=np.float64)
+        if index.ndim != 1 or index.shape != y.shape or len(index) == 0:
+            raise InputError(f"index and y must be non-empty 1-D arrays of equal length, got {index.shape} and {y.shape}")
+        if index.min() < 0 or index.max() >= len(self._X):
+            raise InputError(f"index must lie in [0, {len(self._X) - 1}], got values {index.min()}..{index.max()}")
+        self._hist_x = to_unit_cube(self._X[index], reference=self._X)
+        self._y = y
+        self.X_pending = None
+        if X_pending is not None:
+            self.set_X_pending(X_pending)
+
+    def _unit(self, X: torch.Tensor) -> np.ndarray:
+        rows = X.detach().cpu().double().numpy().reshape(-1, X.shape[-1])
+        if rows.shape[1] != self._X.shape[1]:
+            raise InputError(f"rows have d={rows.shape[1]}, the candidate set d={self._X.shape[1]}")
+        return to_unit_cube(rows, reference=self._X)
 
     def forward(self, X: torch.Tensor) -> torch.Tensor:
         if X.ndim != 3 or X.shape[-2] != 1:
-            raise ValueError(f"ICEEAcquisition scores one point per t-batch: expected (b, 1, d), got {X.shape=}")
-        rows = X.detach().cpu().double().numpy()[:, 0, :]
-        try:
-            idx = [self._row[np.ascontiguousarray(r).tobytes()] for r in rows]
-        except KeyError:
-            raise ValueError("ICEEAcquisition only scores rows of its candidate set") from None
-        return self._scores[idx].to(X)
+            raise InputError(f"ICEEAcquisition scores one point per t-batch: expected (b, 1, d), got {tuple(X.shape)}")
+        pending = np.zeros((0, self._X.shape[1])) if self.X_pending is None else self._unit(self.X_pending)
+        hx, hy = fantasy_history(self._hist_x, self._y, pending)
+        scorer = self.optimizer.prepare(self._unit(X))
+        scores = scorer.log_scores_at(torch.as_tensor(hx).unsqueeze(0), torch.as_tensor(hy).unsqueeze(0))[0]
+        return scores.to(X)

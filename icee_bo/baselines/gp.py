@@ -3,7 +3,11 @@
 ``SingleTaskGP`` in float64 on unit-cube inputs (the candidates are scaled by their
 bounds before they reach a proposer), BoTorch's default priors and ``Standardize``
 outcome transform, ``fit_gpytorch_mll``; the acquisition is maximised exactly over the
-unevaluated candidates. BoTorch maximises, so the GP models ``-y``.
+unevaluated candidates. BoTorch maximises, so the GP models ``-z``, where ``z`` is ``y``
+standardised in float64 by :func:`icee_bo.values.standardize` first (every acquisition
+here is invariant to ``y -> a y + b``, and ``Standardize`` alone overflows on values
+beyond ~1e154). A fit that fails keeps the default hyperparameters, with a warning;
+acquisition values that are not finite raise :class:`~icee_bo.errors.DecisionError`.
 """
 
 from __future__ import annotations
@@ -13,30 +17,47 @@ import warnings
 import numpy as np
 import torch
 from botorch.acquisition.analytic import LogExpectedImprovement, LogProbabilityOfImprovement, UpperConfidenceBound
+from botorch.exceptions.errors import ModelFittingError
+from botorch.exceptions.warnings import InputDataWarning, OptimizationWarning
 from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
+from icee_bo.errors import DecisionError, InputError
 from icee_bo.optimizer import MinimizeMixin
+from icee_bo.values import standardize
 
 __all__ = ["GPEI", "GPPI", "GPUCB", "GPThompson", "fit_gp"]
 
 
+def _standardized(y: np.ndarray) -> torch.Tensor:
+    """``(t,)`` float64 z-scores of ``y`` (lower is better)."""
+    y = torch.as_tensor(np.asarray(y, dtype=np.float64)).view(1, -1)
+    return standardize(y, torch.ones_like(y, dtype=torch.bool))[0][0]
+
+
 def fit_gp(X: torch.Tensor, y: np.ndarray) -> SingleTaskGP:
-    """Fit a ``SingleTaskGP`` to ``(X, -y)``.
+    """Fit a ``SingleTaskGP`` to ``(X, -z)``, ``z`` the standardised ``y``.
 
     Args:
         X: ``(t, d)`` float64 unit-cube inputs; y: ``(t,)`` values (lower is better).
+
+    If every fitting attempt fails (``ModelFittingError``, or a non-PSD kernel matrix),
+    the GP keeps its default hyperparameters and a ``RuntimeWarning`` says so.
     """
-    Y = -torch.as_tensor(np.asarray(y), dtype=torch.float64).unsqueeze(-1)
+    from linear_operator.utils.errors import NotPSDError
+
+    Y = -_standardized(y).unsqueeze(-1)
     model = SingleTaskGP(X, Y)
     mll = ExactMarginalLogLikelihood(model.likelihood, model)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
+        warnings.simplefilter("ignore", OptimizationWarning)
+        warnings.simplefilter("ignore", InputDataWarning)
         try:
             fit_gpytorch_mll(mll)
-        except Exception:  # keep the default hyperparameters if every fitting attempt fails
-            pass
+        except (ModelFittingError, NotPSDError) as e:
+            warnings.warn(f"GP hyperparameter fit failed on {len(Y)} points ({type(e).__name__}: {e}); "
+                          "using the default hyperparameters for this step", RuntimeWarning, stacklevel=2)
     return model.eval()
 
 
@@ -45,27 +66,39 @@ class _GPProposer(MinimizeMixin):
     d_max = None
     chunk = 4096
 
-    def prepare(self, X: np.ndarray) -> None:
-        self.X = torch.as_tensor(X, dtype=torch.float64)
+    def prepare(self, X: np.ndarray) -> torch.Tensor:
+        """The candidates as a float64 tensor: the campaign's state."""
+        return torch.as_tensor(X, dtype=torch.float64)
 
-    def acquisition(self, model: SingleTaskGP, y: np.ndarray):
+    def acquisition(self, model: SingleTaskGP, z: torch.Tensor):
         raise NotImplementedError
 
-    def propose(self, index, y, excluded, q, rng):
+    def _free(self, excluded) -> np.ndarray:
+        return np.nonzero(~np.asarray(excluded))[0]
+
+    def propose(self, state, index, y, excluded, q, rng):
         if q != 1:
-            raise ValueError(f"{self.name} proposes one point at a time, got {q=}")
-        model = fit_gp(self.X[np.asarray(index)], y)
-        acq = self.acquisition(model, y)
-        free = np.nonzero(~np.asarray(excluded))[0]
+            raise InputError(f"{self.name} proposes one point at a time, got {q=}")
+        model = fit_gp(state[np.asarray(index)], y)
+        acq = self.acquisition(model, _standardized(y))
+        free = self._free(excluded)
         vals = []
         with torch.no_grad():
             for s in range(0, len(free), self.chunk):
-                vals.append(acq(self.X[free[s:s + self.chunk]].unsqueeze(-2)))
-        return free[[int(torch.cat(vals).argmax())]]
+                vals.append(acq(state[free[s:s + self.chunk]].unsqueeze(-2)))
+        return free[[_argmax_finite(torch.cat(vals), self.name)]]
+
+
+def _argmax_finite(vals: torch.Tensor, name: str) -> int:
+    bad = ~torch.isfinite(vals)
+    if bool(bad.all()) or bool(torch.isnan(vals).any()):
+        raise DecisionError(f"{name}: {int(bad.sum())} of {len(vals)} acquisition values are NaN or infinite; "
+                            "nothing was chosen")
+    return int(vals.argmax())
 
 
 class GPEI(_GPProposer):
-    """GP with LogExpectedImprovement; ``best_f`` is the best observed value (original units).
+    """GP with LogExpectedImprovement; ``best_f`` is the best observed (standardised) value.
 
     Example:
         >>> import numpy as np
@@ -77,8 +110,8 @@ class GPEI(_GPProposer):
 
     name = "gp-ei"
 
-    def acquisition(self, model, y):
-        return LogExpectedImprovement(model, best_f=float(-np.min(y)))
+    def acquisition(self, model, z):
+        return LogExpectedImprovement(model, best_f=float(-z.min()))
 
 
 class GPPI(_GPProposer):
@@ -86,8 +119,8 @@ class GPPI(_GPProposer):
 
     name = "gp-pi"
 
-    def acquisition(self, model, y):
-        return LogProbabilityOfImprovement(model, best_f=float(-np.min(y)))
+    def acquisition(self, model, z):
+        return LogProbabilityOfImprovement(model, best_f=float(-z.min()))
 
 
 class GPUCB(_GPProposer):
@@ -98,7 +131,7 @@ class GPUCB(_GPProposer):
     def __init__(self, beta: float = 2.0):
         self.beta = beta
 
-    def acquisition(self, model, y):
+    def acquisition(self, model, z):
         return UpperConfidenceBound(model, beta=self.beta)
 
 
@@ -111,16 +144,16 @@ class GPThompson(_GPProposer):
     def __init__(self, max_joint: int = 2048):
         self.max_joint = max_joint
 
-    def propose(self, index, y, excluded, q, rng):
+    def propose(self, state, index, y, excluded, q, rng):
         if q != 1:
-            raise ValueError(f"{self.name} proposes one point at a time, got {q=}")
-        model = fit_gp(self.X[np.asarray(index)], y)
-        free = np.nonzero(~np.asarray(excluded))[0]
+            raise InputError(f"{self.name} proposes one point at a time, got {q=}")
+        model = fit_gp(state[np.asarray(index)], y)
+        free = self._free(excluded)
         if len(free) > self.max_joint:
             free = np.sort(rng.choice(free, self.max_joint, replace=False))
         seed = int(rng.integers(2**31))
         with torch.no_grad(), torch.random.fork_rng(devices=[]), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             torch.manual_seed(seed)
-            draw = model.posterior(self.X[free]).rsample().view(-1)
-        return free[[int(draw.argmax())]]
+            draw = model.posterior(state[free]).rsample().view(-1)
+        return free[[_argmax_finite(draw, self.name)]]

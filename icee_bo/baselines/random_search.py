@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from icee_bo.errors import InputError
 from icee_bo.optimizer import MinimizeMixin
 
 __all__ = ["RandomSearch"]
@@ -24,10 +25,11 @@ class RandomSearch(MinimizeMixin):
     d_max = None
 
     def prepare(self, X: np.ndarray) -> None:
-        self.n = X.shape[0]
+        """Random search keeps no per-candidate-set state."""
+        return None
 
-    def propose(self, index, y, excluded, q, rng):
+    def propose(self, state, index, y, excluded, q, rng):
         free = np.nonzero(~np.asarray(excluded))[0]
         if len(free) < q:
-            raise ValueError(f"Asked for {q} points but only {len(free)} candidates remain")
+            raise InputError(f"Asked for {q} points but only {len(free)} candidates remain")
         return rng.choice(free, size=q, replace=False)

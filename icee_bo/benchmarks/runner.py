@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks.suites import make_task
+from icee_bo.errors import InputError
 
 __all__ = ["METHODS", "make_method", "initial_indices", "regret_curves", "run_one", "run_all", "read_records", "run_key"]
 
@@ -31,7 +32,7 @@ def make_method(name: str, model: str | None = None):
         ValueError: unknown name (the message lists :data:`METHODS`).
     """
     if name not in METHODS:
-        raise ValueError(f"Unknown method {name!r}; valid methods are {list(METHODS)}")
+        raise InputError(f"Unknown method {name!r}; valid methods are {list(METHODS)}")
     if name.startswith("icee-"):
         from icee_bo.optimizer import Optimizer
 
@@ -79,12 +80,11 @@ def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None =
         task = make_task(spec)
         rec.update(suite=task.suite, task=task.name, n=int(task.X.shape[0]), d=int(task.X.shape[1]))
         init = initial_indices(task.name, len(task.X), seed, n_init)
-        rows = {task.X[i].tobytes(): i for i in range(len(task.X))}
         obs_rng = np.random.default_rng([seed, 99])
         opt = make_method(method, model)
-        f = lambda x: task.observe(rows[np.ascontiguousarray(x, dtype=np.float64).tobytes()], obs_rng)
+        f = lambda i: task.observe(i, obs_rng)
         t0 = time.perf_counter()
-        res = opt.minimize(f, task.X, budget=min(budget, len(task.X)), seed=seed, initial_indices=init)
+        res = opt.minimize(f, task.X, budget=min(budget, len(task.X)), seed=seed, initial_indices=init, by_index=True)
         wall = time.perf_counter() - t0
         norm, frac = regret_curves(task.values, res.indices)
         rec.update(status="ok", indices=res.indices.tolist(), y=res.y.tolist(),
@@ -137,7 +137,7 @@ def run_all(specs: list[dict], methods: list[str], seeds: list[int], budget: int
     """
     for m in methods:
         if m not in METHODS:
-            raise ValueError(f"Unknown method {m!r}; valid methods are {list(METHODS)}")
+            raise InputError(f"Unknown method {m!r}; valid methods are {list(METHODS)}")
     if any(m.startswith("icee") for m in methods):
         make_method("icee-greedy", model)  # a bad checkpoint fails here, before any run starts
     out = Path(out)

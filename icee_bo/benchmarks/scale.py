@@ -20,11 +20,11 @@ def time_decisions(method, n: int, t: int, d: int = 2, repeats: int = 5, seed: i
     index = rng.choice(n, size=t, replace=False)
     excluded = np.zeros(n, dtype=bool)
     excluded[index] = True
-    method.prepare(X)
+    state = method.prepare(X)
     times = []
     for _ in range(repeats + 1):
         t0 = time.perf_counter()
-        method.propose(index, y_all[index], excluded, 1, rng)
+        method.propose(state, index, y_all[index], excluded, 1, rng)
         times.append(time.perf_counter() - t0)
     return float(np.median(times[1:]))  # the first call warms up
 

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from icee_bo.priors import GPPriorConfig, sample_gp_tasks
+from icee_bo.errors import InputError
 
 __all__ = ["Task", "SUITES", "GP_VARIANTS", "SYNTHETIC", "build_tasks", "make_task"]
 
@@ -63,7 +64,7 @@ def _exact(values: np.ndarray):
 
 def _gp_task(d: int, n: int, k: int, variant: str) -> Task:
     if variant not in GP_VARIANTS:
-        raise ValueError(f"Unknown gp-prior variant {variant!r}; valid variants are {sorted(GP_VARIANTS)}")
+        raise InputError(f"Unknown gp-prior variant {variant!r}; valid variants are {sorted(GP_VARIANTS)}")
     cfg = replace(GPPriorConfig(d_min=d, d_max=d, pad_to=max(d, 1), designs=("uniform",)), **GP_VARIANTS[variant])
     gen = torch.Generator().manual_seed(10_000_019 * d + 7919 * k + n)  # disjoint from training streams
     tb = sample_gp_tasks(cfg, 1, n, gen)
@@ -79,7 +80,7 @@ def _synthetic_task(name: str, dim: int | None, n: int, design: str, k: int) -> 
     from botorch import test_functions as tf
 
     if name not in SYNTHETIC:
-        raise ValueError(f"Unknown synthetic function {name!r}; valid names are {sorted(SYNTHETIC)}")
+        raise InputError(f"Unknown synthetic function {name!r}; valid names are {sorted(SYNTHETIC)}")
     fn = getattr(tf, name)(dim=dim) if dim is not None else getattr(tf, name)()
     lo, hi = fn.bounds[0].double().numpy(), fn.bounds[1].double().numpy()
     rng = np.random.default_rng(1_000_003 * k + 17 * n + (dim or fn.dim))
@@ -88,7 +89,7 @@ def _synthetic_task(name: str, dim: int | None, n: int, design: str, k: int) -> 
     elif design == "random":
         u = rng.random((n, fn.dim))
     else:
-        raise ValueError(f"Unknown design {design!r}; valid designs are ['random', 'sobol']")
+        raise InputError(f"Unknown design {design!r}; valid designs are ['random', 'sobol']")
     X = lo + u * (hi - lo)
     with torch.no_grad():
         values = fn.evaluate_true(torch.as_tensor(X)).double().numpy()
@@ -114,7 +115,7 @@ def make_task(spec: dict) -> Task:
         return _synthetic_task(spec["name"], spec["dim"], spec["n"], spec["design"], spec["k"])
     if kind == "hpo":
         return _hpo_task(spec["benchmark"], spec["dataset"], spec["noisy"])
-    raise ValueError(f"Unknown task kind {kind!r}")
+    raise InputError(f"Unknown task kind {kind!r}")
 
 
 def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: str = "in",
@@ -140,19 +141,19 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
         (128, 2)
     """
     if suite not in SUITES:
-        raise ValueError(f"Unknown suite {suite!r}; valid suites are {list(SUITES)}")
+        raise InputError(f"Unknown suite {suite!r}; valid suites are {list(SUITES)}")
     if suite == "gp-prior":
         if variant not in GP_VARIANTS:
-            raise ValueError(f"Unknown gp-prior variant {variant!r}; valid variants are {sorted(GP_VARIANTS)}")
+            raise InputError(f"Unknown gp-prior variant {variant!r}; valid variants are {sorted(GP_VARIANTS)}")
         for d in dims:
             if not 1 <= d <= 8:
-                raise ValueError(f"gp-prior dimensions must be in [1, 8], got {d}")
+                raise InputError(f"gp-prior dimensions must be in [1, 8], got {d}")
         return [{"kind": "gp", "d": int(d), "n": int(n), "k": k, "variant": variant} for d in dims for k in range(count)]
     if suite == "synthetic":
         names = list(functions) if functions else list(SYNTHETIC)
         bad = [f for f in names if f not in SYNTHETIC]
         if bad:
-            raise ValueError(f"Unknown synthetic function(s) {bad}; valid names are {sorted(SYNTHETIC)}")
+            raise InputError(f"Unknown synthetic function(s) {bad}; valid names are {sorted(SYNTHETIC)}")
         out = []
         for name in names:
             for dim in SYNTHETIC[name][:1] if standard_dims_only else SYNTHETIC[name]:
@@ -164,5 +165,5 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
     names = list(datasets) if datasets else valid
     bad = [d for d in names if d not in valid]
     if bad:
-        raise ValueError(f"Unknown {suite} dataset(s) {bad}; valid names are {valid}")
+        raise InputError(f"Unknown {suite} dataset(s) {bad}; valid names are {valid}")
     return [{"kind": "hpo", "benchmark": suite, "dataset": d, "noisy": bool(noisy)} for d in names]

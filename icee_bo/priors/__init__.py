@@ -1,9 +1,12 @@
 """Task priors: distributions over functions on discrete candidate sets."""
 
 from icee_bo.priors.gp import (
+    GPPrior,
     GPPriorConfig,
     TaskBatch,
+    exact_expected_improvement,
     exact_probability_of_improvement,
+    posterior_predictive,
     kernel_matrix,
     robust_cholesky,
     sample_gp_tasks,
@@ -11,6 +14,6 @@ from icee_bo.priors.gp import (
 from icee_bo.priors.table import TablePrior, load_tables
 
 __all__ = [
-    "GPPriorConfig", "TaskBatch", "TablePrior", "exact_probability_of_improvement", "kernel_matrix",
+    "GPPrior", "GPPriorConfig", "TaskBatch", "exact_expected_improvement", "posterior_predictive", "TablePrior", "exact_probability_of_improvement", "kernel_matrix",
     "load_tables", "robust_cholesky", "sample_gp_tasks",
 ]

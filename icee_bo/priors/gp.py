@@ -11,8 +11,10 @@ import math
 from dataclasses import dataclass
 
 import torch
+from icee_bo.errors import ConfigError
 
-__all__ = ["GPPriorConfig", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix", "exact_probability_of_improvement"]
+__all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix",
+           "posterior_predictive", "exact_probability_of_improvement", "exact_expected_improvement"]
 
 KERNELS = ("rbf", "matern52")
 DESIGNS = ("uniform", "sobol", "grid")
@@ -58,27 +60,27 @@ class GPPriorConfig:
 
     def __post_init__(self) -> None:
         if not 1 <= self.d_min <= self.d_max <= self.pad_to:
-            raise ValueError(
+            raise ConfigError(
                 f"Need 1 <= d_min <= d_max <= pad_to, got {self.d_min=}, {self.d_max=}, {self.pad_to=}"
             )
         for k in self.kernels:
             if k not in KERNELS:
-                raise ValueError(f"Unknown kernel {k!r}; valid kernels are {KERNELS}")
+                raise ConfigError(f"Unknown kernel {k!r}; valid kernels are {KERNELS}")
         for k in self.designs:
             if k not in DESIGNS:
-                raise ValueError(f"Unknown design {k!r}; valid designs are {DESIGNS}")
+                raise ConfigError(f"Unknown design {k!r}; valid designs are {DESIGNS}")
         for name in ("lengthscale_range", "outputscale_range", "noise_range"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
-                raise ValueError(f"{name} must satisfy 0 < low <= high, got {(lo, hi)}")
+                raise ConfigError(f"{name} must satisfy 0 < low <= high, got {(lo, hi)}")
         if not 0.0 <= self.noise_prob <= 1.0:
-            raise ValueError(f"noise_prob must be in [0, 1], got {self.noise_prob}")
+            raise ConfigError(f"noise_prob must be in [0, 1], got {self.noise_prob}")
         if not 0.0 <= self.warp_prob <= 1.0:
-            raise ValueError(f"warp_prob must be in [0, 1], got {self.warp_prob}")
+            raise ConfigError(f"warp_prob must be in [0, 1], got {self.warp_prob}")
         if self.warp_strength < 1.0:
-            raise ValueError(f"warp_strength must be >= 1, got {self.warp_strength}")
+            raise ConfigError(f"warp_strength must be >= 1, got {self.warp_strength}")
         if self.lengthscale_spread < 1.0:
-            raise ValueError(f"lengthscale_spread must be >= 1, got {self.lengthscale_spread}")
+            raise ConfigError(f"lengthscale_spread must be >= 1, got {self.lengthscale_spread}")
 
 
 @dataclass
@@ -95,6 +97,8 @@ class TaskBatch:
         outputscale: ``(B,)`` float64.
         noise_std: ``(B,)`` float64.
         kernel: ``(B,)`` int64 index into :data:`KERNELS`.
+        exact: ``(B,)`` bool, True where the task is a draw from a GP with exactly these
+            hyperparameters (no output warp), so its posterior is known in closed form.
     """
 
     x: torch.Tensor
@@ -105,6 +109,7 @@ class TaskBatch:
     outputscale: torch.Tensor
     noise_std: torch.Tensor
     kernel: torch.Tensor
+    exact: torch.Tensor
 
 
 def _log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Tensor:
@@ -222,7 +227,7 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         (torch.Size([4, 64, 8]), torch.Size([4, 64]))
     """
     if batch_size < 1 or n < 1:
-        raise ValueError(f"Need batch_size >= 1 and n >= 1, got {batch_size=}, {n=}")
+        raise ConfigError(f"Need batch_size >= 1 and n >= 1, got {batch_size=}, {n=}")
     B, D = batch_size, cfg.pad_to
     d = torch.randint(cfg.d_min, cfg.d_max + 1, (B,), generator=gen)
     kernel_names = torch.randint(0, len(cfg.kernels), (B,), generator=gen)
@@ -243,6 +248,7 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     noisy = torch.rand(B, generator=gen) < cfg.noise_prob
     noise_std = torch.where(noisy, _log_uniform(*cfg.noise_range, (B,), gen) * outputscale.sqrt(), 0.0)
     y = f + noise_std.unsqueeze(1) * torch.randn(B, n, generator=gen, dtype=torch.float64)
+    warped = torch.zeros(B, dtype=torch.bool)
     if cfg.warp_prob > 0:  # draws nothing otherwise, so warp-free data streams are unchanged
         warped = torch.rand(B, generator=gen) < cfg.warp_prob
         a = _log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
@@ -252,8 +258,76 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         y = torch.where(warped.unsqueeze(1), y_w, y)
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
-        outputscale=outputscale, noise_std=noise_std, kernel=kernel,
+        outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=~warped,
     )
+
+
+class GPPrior:
+    """The GP prior as a task sampler ``(batch_size, n, gen) -> TaskBatch``, like :class:`~icee_bo.priors.TablePrior`.
+
+    Args:
+        cfg: the prior's distribution.
+    """
+
+    def __init__(self, cfg: GPPriorConfig | None = None):
+        self.cfg = cfg if cfg is not None else GPPriorConfig()
+
+    def __call__(self, batch_size: int, n: int, gen: torch.Generator) -> TaskBatch:
+        return sample_gp_tasks(self.cfg, batch_size, n, gen)
+
+
+def posterior_predictive(
+    x_hist: torch.Tensor, y_hist: torch.Tensor, valid: torch.Tensor, x: torch.Tensor, lengthscale: torch.Tensor,
+    outputscale: torch.Tensor, kernel: torch.Tensor, noise_std: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Exact GP predictive mean and variance of the *observed* value at query points, batched.
+
+    Zero prior mean and the task's own kernel, lengthscales, output scale and noise (the
+    prior that generated it). Padding entries of the history (``valid`` False) are removed
+    exactly: their rows and columns become the identity and their values 0.
+
+    Args:
+        x_hist: ``(S, T, D)``; y_hist: ``(S, T)``; valid: ``(S, T)`` bool;
+        x: ``(S, Q, D)`` query points; lengthscale: ``(S, D)`` (inf for inactive dims);
+        outputscale, noise_std: ``(S,)``; kernel: ``(S,)`` index into :data:`KERNELS`.
+
+    Returns:
+        ``mean`` and ``var`` ``(S, Q)`` float64 (``var`` includes the noise variance).
+    """
+    ls = torch.where(torch.isinf(lengthscale), torch.ones_like(lengthscale), lengthscale).to(torch.float64)
+    os_ = outputscale.to(torch.float64)
+    nv = noise_std.to(torch.float64).square()
+    m = valid.to(torch.float64)
+    Khh = kernel_matrix(x_hist, x_hist, ls, os_, kernel) * (m.unsqueeze(2) * m.unsqueeze(1))
+    # noise plus a 1e-6 relative jitter (repeated coordinates of grid designs make Khh singular)
+    diag = (nv + 1e-6 * os_).view(-1, 1) * m + (1.0 - m)
+    Khh = Khh + torch.diag_embed(diag)
+    Kqh = kernel_matrix(x, x_hist, ls, os_, kernel) * m.unsqueeze(1)  # (S, Q, T)
+    A = torch.linalg.solve(Khh, Kqh.transpose(1, 2))  # (S, T, Q)
+    y = torch.where(valid, y_hist.to(torch.float64), 0.0)
+    mean = (A * y.unsqueeze(2)).sum(1)
+    var = (os_ + nv).view(-1, 1) - (Kqh.transpose(1, 2) * A).sum(1)
+    return mean, var.clamp_min(1e-12 * os_.view(-1, 1))
+
+
+def _normal_pdf_cdf(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    return torch.exp(-0.5 * u.square()) / math.sqrt(2 * math.pi), 0.5 * torch.erfc(-u / math.sqrt(2.0))
+
+
+def exact_expected_improvement(mean: torch.Tensor, var: torch.Tensor, incumbent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """PI and EI of a Gaussian predictive below ``incumbent`` (minimisation).
+
+    Args:
+        mean, var: ``(..., Q)``; incumbent: ``(...)`` best observed value.
+
+    Returns:
+        ``PI = P(y < y*)`` and ``EI = E[max(0, y* - y)]``, each ``(..., Q)`` float64.
+    """
+    sd = var.sqrt()
+    gap = incumbent.to(torch.float64).unsqueeze(-1) - mean
+    u = gap / sd
+    pdf, cdf = _normal_pdf_cdf(u)
+    return cdf, (sd * pdf + gap * cdf).clamp_min(0.0)
 
 
 def exact_probability_of_improvement(
@@ -263,7 +337,7 @@ def exact_probability_of_improvement(
     """PI of every point under the GP prior that generated the task (the target ICEE learns).
 
     ``PI(a | H) = P(y(a) < min_j y_j | H)`` with the exact GP posterior of the observed value
-    (zero mean, known kernel and noise).
+    (zero mean, known kernel and noise); one task, see :func:`posterior_predictive`.
 
     Args:
         x_hist: ``(t, D)`` evaluated points; y_hist: ``(t,)`` their observed values;
@@ -273,14 +347,8 @@ def exact_probability_of_improvement(
     Returns:
         ``(N,)`` float64 probabilities.
     """
-    ls = torch.where(torch.isinf(lengthscale), torch.ones_like(lengthscale), lengthscale).view(1, -1)
-    os_, kk = torch.tensor([float(outputscale)]), torch.tensor([int(kernel)])
-    xh, xq = x_hist.double().unsqueeze(0), x.double().unsqueeze(0)
-    Khh = kernel_matrix(xh, xh, ls, os_, kk)[0] + (noise_std**2 + 1e-8 * float(outputscale)) * torch.eye(len(x_hist), dtype=torch.float64)
-    Kqh = kernel_matrix(xq, xh, ls, os_, kk)[0]
-    L = torch.linalg.cholesky(Khh)
-    A = torch.cholesky_solve(Kqh.T, L)  # (t, N)
-    mean = (A.T @ y_hist.double().view(-1, 1)).squeeze(1)
-    var = (float(outputscale) + noise_std**2 - (Kqh * A.T).sum(1)).clamp_min(1e-12)
-    z = (y_hist.double().min() - mean) / var.sqrt()
-    return 0.5 * torch.erfc(-z / math.sqrt(2.0))
+    mean, var = posterior_predictive(
+        x_hist.double().unsqueeze(0), y_hist.double().unsqueeze(0), torch.ones(1, len(x_hist), dtype=torch.bool),
+        x.double().unsqueeze(0), lengthscale.view(1, -1), torch.tensor([float(outputscale)]),
+        torch.tensor([int(kernel)]), torch.tensor([float(noise_std)]))
+    return exact_expected_improvement(mean, var, y_hist.double().min().view(1))[0][0]

@@ -14,6 +14,7 @@ import torch
 
 from icee_bo.candidates import as_candidate_array, to_unit_cube
 from icee_bo.priors.gp import TaskBatch
+from icee_bo.errors import InputError
 
 __all__ = ["TablePrior", "load_tables"]
 
@@ -41,17 +42,17 @@ class TablePrior:
 
     def __post_init__(self) -> None:
         if not self.tables:
-            raise ValueError("TablePrior needs at least one (X, y) table")
+            raise InputError("TablePrior needs at least one (X, y) table")
         clean = []
         for k, (X, y) in enumerate(self.tables):
             X = as_candidate_array(X, self.pad_to)
             y = np.asarray(y, dtype=np.float64).reshape(-1)
             if len(y) != len(X):
-                raise ValueError(f"table {k}: X has {len(X)} rows but y has {len(y)} values")
+                raise InputError(f"table {k}: X has {len(X)} rows but y has {len(y)} values")
             if not np.all(np.isfinite(y)):
-                raise ValueError(f"table {k}: y contains NaN or inf (rows {np.nonzero(~np.isfinite(y))[0][:5].tolist()})")
+                raise InputError(f"table {k}: y contains NaN or inf (rows {np.nonzero(~np.isfinite(y))[0][:5].tolist()})")
             if len(X) < 2:
-                raise ValueError(f"table {k}: needs at least 2 rows, got {len(X)}")
+                raise InputError(f"table {k}: needs at least 2 rows, got {len(X)}")
             clean.append((to_unit_cube(X), y))
         self.tables = clean
         self.min_rows = min(len(X) for X, _ in clean)
@@ -71,7 +72,8 @@ class TablePrior:
             d[b] = X.shape[1]
         zeros = torch.zeros(B, dtype=torch.float64)
         return TaskBatch(x=x, f=f, y=f.clone(), d=d, lengthscale=torch.full((B, D), float("nan"), dtype=torch.float64),
-                         outputscale=zeros, noise_std=zeros, kernel=torch.full((B,), -1, dtype=torch.long))
+                         outputscale=zeros, noise_std=zeros, kernel=torch.full((B,), -1, dtype=torch.long),
+                         exact=torch.zeros(B, dtype=torch.bool))
 
 
 def load_tables(path: str) -> list:
@@ -81,9 +83,9 @@ def load_tables(path: str) -> list:
         out, k = [], 0
         while f"X_{k}" in keys:
             if f"y_{k}" not in keys:
-                raise ValueError(f"{path}: X_{k} has no matching y_{k}")
+                raise InputError(f"{path}: X_{k} has no matching y_{k}")
             out.append((z[f"X_{k}"], z[f"y_{k}"]))
             k += 1
     if not out:
-        raise ValueError(f"{path}: no tables found (expected arrays X_0, y_0, X_1, y_1, ...)")
+        raise InputError(f"{path}: no tables found (expected arrays X_0, y_0, X_1, y_1, ...)")
     return out

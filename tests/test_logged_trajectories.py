@@ -7,7 +7,8 @@ from icee_bo import training
 from icee_bo.checkpoints import load_model
 from icee_bo.config import TrainConfig
 from icee_bo.decision import CandidateScorer
-from icee_bo.logs import LoggedTrajectory, load_logs, logged_batch, save_logs, validate_logs
+from icee_bo.data import logged_batch, logged_batches, make_batch
+from icee_bo.logged_trajectories import LoggedTrajectory, load_logs, save_logs, validate_logs
 from icee_bo.model import ModelConfig
 from icee_bo.priors import GPPriorConfig, TablePrior
 
@@ -40,7 +41,7 @@ def test_weighted_objective_is_unbiased_on_toy_logs(tmp_path, weighting):
                       model=ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=1, score_rule="logit"),
                       steps=250, batch_size=32, prefixes=1, n_range=(4, 4), t_max=1, lr=1e-2, warmup=10,
                       val_every=10**6, checkpoint_every_s=1e9)
-    training.train(cfg, tmp_path, progress=False, batch_fn=lambda step: logged_batch(logs, cfg, step),
+    training.train(cfg, tmp_path, progress=False, source=logged_batches(logs, cfg),
                    val_sampler=TablePrior([(POOL, np.arange(4.0))], pad_to=8))
     p = _policy(load_model(tmp_path))
     target = P_IMPROVE / P_IMPROVE.sum()  # U(a) PI(a) normalised: the unbiased answer
@@ -92,5 +93,5 @@ def test_table_prior_draws_only_from_the_users_tables():
     # a training step runs on the table prior
     cfg = TrainConfig(prior=GPPriorConfig(d_min=1, d_max=3), model=ModelConfig(width=32, heads=2, history_layers=1,
                       candidate_layers=1), batch_size=4, prefixes=2, queries=8, n_range=(20, 20), t_max=10)
-    batch = training.make_batch(cfg, 0, prior)
+    batch = make_batch(cfg, 0, prior)
     assert batch.xq.shape[0] == 8

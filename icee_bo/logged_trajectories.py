@@ -1,4 +1,6 @@
-"""Training on logged trajectories with ICEE's importance-weighted objective.
+"""Logged trajectories: what a logging policy evaluated, in order, with its probabilities.
+
+Their training batches are made by :func:`icee_bo.data.logged_batches`.
 
 A logged trajectory is a candidate pool, the indices evaluated in order, their values
 and, ideally, the probability with which the logging policy chose each one. The sparse
@@ -19,11 +21,9 @@ import numpy as np
 import torch
 
 from icee_bo.candidates import as_candidate_array, to_unit_cube
-from icee_bo.config import TrainConfig
-from icee_bo.labels import importance_weights, return_to_go
-from icee_bo.training import Batch, data_generator
+from icee_bo.errors import InputError
 
-__all__ = ["LoggedTrajectory", "validate_logs", "load_logs", "save_logs", "logged_batch"]
+__all__ = ["LoggedTrajectory", "validate_logs", "load_logs", "save_logs"]
 
 
 @dataclass
@@ -52,39 +52,39 @@ def validate_logs(logs: list[LoggedTrajectory], d_max: int = 8) -> list[LoggedTr
             non-finite values).
     """
     if not logs:
-        raise ValueError("no logged trajectories given")
+        raise InputError("no logged trajectories given")
     out, missing = [], 0
     for k, tr in enumerate(logs):
         X = as_candidate_array(tr.candidates, d_max)
         idx = np.asarray(tr.index)
         y = np.asarray(tr.y, dtype=np.float64)
         if idx.ndim != 1 or y.ndim != 1 or len(idx) != len(y):
-            raise ValueError(f"trajectory {k}: index has shape {idx.shape} but y has shape {y.shape}; they must match")
+            raise InputError(f"trajectory {k}: index has shape {idx.shape} but y has shape {y.shape}; they must match")
         if len(idx) < 2:
-            raise ValueError(f"trajectory {k}: needs at least 2 evaluations, got {len(idx)}")
+            raise InputError(f"trajectory {k}: needs at least 2 evaluations, got {len(idx)}")
         if not np.issubdtype(idx.dtype, np.integer):
-            raise ValueError(f"trajectory {k}: index must be integers, got dtype {idx.dtype}")
+            raise InputError(f"trajectory {k}: index must be integers, got dtype {idx.dtype}")
         for r, i in enumerate(idx):
             if not 0 <= i < len(X):
-                raise ValueError(f"trajectory {k}, row {r}: index {int(i)} is outside the pool [0, {len(X) - 1}]")
+                raise InputError(f"trajectory {k}, row {r}: index {int(i)} is outside the pool [0, {len(X) - 1}]")
         seen = {}
         for r, i in enumerate(idx.tolist()):
             if i in seen:
-                raise ValueError(f"trajectory {k}, row {r}: index {i} repeats row {seen[i]}")
+                raise InputError(f"trajectory {k}, row {r}: index {i} repeats row {seen[i]}")
             seen[i] = r
         bad = np.nonzero(~np.isfinite(y))[0]
         if len(bad):
-            raise ValueError(f"trajectory {k}, row {int(bad[0])}: value {y[bad[0]]} is not finite")
+            raise InputError(f"trajectory {k}, row {int(bad[0])}: value {y[bad[0]]} is not finite")
         prob = None
         if tr.prob is None:
             missing += 1
         else:
             prob = np.asarray(tr.prob, dtype=np.float64)
             if prob.shape != y.shape:
-                raise ValueError(f"trajectory {k}: prob has shape {prob.shape} but y has shape {y.shape}; they must match")
+                raise InputError(f"trajectory {k}: prob has shape {prob.shape} but y has shape {y.shape}; they must match")
             bad = np.nonzero(~((prob > 0) & (prob <= 1)))[0]
             if len(bad):
-                raise ValueError(f"trajectory {k}, row {int(bad[0])}: probability {prob[bad[0]]} is outside (0, 1]")
+                raise InputError(f"trajectory {k}, row {int(bad[0])}: probability {prob[bad[0]]} is outside (0, 1]")
         out.append(LoggedTrajectory(to_unit_cube(X), idx.astype(np.int64), y, prob))
     if missing:
         warnings.warn(f"{missing} of {len(logs)} trajectories have no recorded probabilities; their steps get "
@@ -111,39 +111,3 @@ def load_logs(path: str, d_max: int = 8) -> list[LoggedTrajectory]:
                                          z[f"prob_{k}"] if f"prob_{k}" in z.files else None))
             k += 1
     return validate_logs(logs, d_max)
-
-
-def logged_batch(logs: list[LoggedTrajectory], cfg: TrainConfig, step: int) -> Batch:
-    """A sparse-objective batch from validated logs (deterministic in (cfg.seed, step)).
-
-    Each of ``cfg.batch_size`` drawn trajectories gives ``cfg.prefixes`` steps t: the
-    history is its first t evaluations, the action the (t+1)-th, with its return-to-go
-    and weight ``U(a)/π(a)`` (``cfg.weighting="importance"``) or 1 (``"none"``).
-    """
-    gen = data_generator(cfg.seed, step)
-    B, P, D = cfg.batch_size, cfg.prefixes, cfg.model.d_max
-    which = torch.randint(0, len(logs), (B,), generator=gen).tolist()
-    rows = [(logs[w], int(torch.randint(1, min(len(logs[w].index), cfg.t_max + 1), (1,), generator=gen)))
-            for w in which for _ in range(P)]
-    S = len(rows)
-    T = max(t for _, t in rows)
-    N = max(len(tr.candidates) for tr, _ in rows)
-    xh, yh = torch.zeros(S, T, D), torch.zeros(S, T)
-    valid = torch.zeros(S, T, dtype=torch.bool)
-    xq, q_valid = torch.zeros(S, N, D), torch.zeros(S, N, dtype=torch.bool)
-    d, action, c = (torch.zeros(S, dtype=torch.long) for _ in range(3))
-    weight = torch.ones(S)
-    for s, (tr, t) in enumerate(rows):
-        n, dim = tr.candidates.shape
-        X = torch.as_tensor(tr.candidates, dtype=torch.float32)
-        xh[s, :t, :dim] = X[tr.index[:t]]
-        yh[s, :t] = torch.as_tensor(tr.y[:t], dtype=torch.float32)
-        valid[s, :t] = True
-        xq[s, :n, :dim] = X
-        q_valid[s, :n] = True
-        q_valid[s, tr.index[:t]] = False
-        d[s], action[s] = dim, int(tr.index[t])
-        c[s] = return_to_go(torch.as_tensor(tr.y[: t + 1]))[-1]
-        if cfg.weighting == "importance" and tr.prob is not None:
-            weight[s] = importance_weights(torch.tensor(tr.prob[t]), torch.tensor(n - t))
-    return Batch(xh=xh, yh=yh, valid=valid, d=d, xq=xq, q_valid=q_valid, action=action, c=c, weight=weight)

@@ -1,0 +1,205 @@
+"""Training data: the one module that turns tasks or logged trajectories into batches.
+
+A *task sampler* (a prior) is a callable ``(batch_size, n, gen) -> TaskBatch``:
+:class:`~icee_bo.priors.GPPrior` and :class:`~icee_bo.priors.TablePrior` are two. A *batch
+source* is a callable ``step -> Batch``, deterministic in ``(seed, step)`` so that a resumed
+run sees exactly the same data: :func:`prior_batches` wraps a task sampler,
+:func:`logged_batches` wraps logged trajectories. :func:`icee_bo.training.train` takes one
+batch source, which is its only way to swap data.
+
+Dense targets, per query candidate ``a`` of a history ``H`` with incumbent ``y*``:
+
+* ``target``: the counterfactual return-to-go ``1[y(a) < y*]`` (``targets="sampled"``),
+  or its exact posterior expectation ``PI(a | H, θ)`` under the task's true
+  hyperparameters θ (``targets="exact"``, GP tasks without output warp only; the others
+  keep the sampled label). Both have the same expectation given ``H``; the exact one has
+  far less variance (Rao-Blackwellisation).
+* ``improvement``: the graded return-to-go ``max(0, y* - y(a))`` (or its exact expectation,
+  ``EI(a | H, θ)``) in units of the history's standard deviation
+  (:func:`icee_bo.model.value_scale`), the EI head's target; ``imp_weight`` per sequence
+  ``s^2 / (s^2 + var_pool)`` keeps short histories (tiny ``s``) from dominating the loss.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import torch
+
+from icee_bo.labels import importance_weights, improvement_targets, return_to_go
+from icee_bo.model import value_scale
+from icee_bo.policies import rollout
+from icee_bo.priors import GPPrior, TaskBatch, exact_expected_improvement, posterior_predictive
+
+__all__ = ["Batch", "TaskSampler", "BatchSource", "data_generator", "make_batch", "prior_batches",
+           "logged_batch", "logged_batches"]
+
+TaskSampler = Callable[[int, int, torch.Generator], TaskBatch]  # (batch_size, n, gen) -> tasks
+
+
+@dataclass
+class Batch:
+    """S training sequences (histories), each with query candidates and their labels.
+
+    Attributes:
+        xh: ``(S, T, D)`` history points; yh: ``(S, T)`` values; valid: ``(S, T)`` mask;
+        d: ``(S,)``; xq: ``(S, Q, D)`` query candidates; q_valid: ``(S, Q)``;
+        target: ``(S, Q)`` dense PI labels; improvement: ``(S, Q)`` dense EI labels and
+        imp_weight: ``(S,)`` their per-sequence weight (dense objective); action: ``(S,)``
+        position in the queries of the action taken (sparse; queries are then all
+        candidates); c: ``(S,)`` its return-to-go; weight: ``(S,)`` its importance weight.
+    """
+
+    xh: torch.Tensor
+    yh: torch.Tensor
+    valid: torch.Tensor
+    d: torch.Tensor
+    xq: torch.Tensor
+    q_valid: torch.Tensor
+    target: torch.Tensor | None = None
+    improvement: torch.Tensor | None = None
+    imp_weight: torch.Tensor | None = None
+    action: torch.Tensor | None = None
+    c: torch.Tensor | None = None
+    weight: torch.Tensor | None = None
+
+    def to(self, device) -> "Batch":
+        return Batch(**{k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in self.__dict__.items()})
+
+    def rows(self, sl: slice) -> "Batch":
+        return Batch(**{k: (v[sl] if isinstance(v, torch.Tensor) else v) for k, v in self.__dict__.items()})
+
+
+BatchSource = Callable[[int], Batch]  # step -> Batch
+
+
+def data_generator(seed: int, step: int) -> torch.Generator:
+    """The random stream of training step ``step``: a function of (seed, step) only."""
+    return torch.Generator().manual_seed((seed * 1_000_003 + step) % (2**63 - 1))
+
+
+def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, xq: torch.Tensor, xh: torch.Tensor, yh: torch.Tensor,
+                  valid: torch.Tensor, incumbent: torch.Tensor, exact: bool) -> tuple[torch.Tensor, ...]:
+    """PI and EI labels of the queries ``qi`` ``(B, P, Q)``; see the module docstring."""
+    B, P, Q = qi.shape
+    S = B * P
+    y_q = tasks.y.unsqueeze(1).expand(B, P, -1).gather(-1, qi).reshape(S, Q).double()
+    inc = incumbent.reshape(S).double()
+    target = improvement_targets(y_q, inc)
+    gain = (inc.unsqueeze(1) - y_q).clamp_min(0.0)
+    if exact and bool(tasks.exact.any()):
+        rep = lambda v: v.unsqueeze(1).expand(B, P, *v.shape[1:]).reshape(S, *v.shape[1:])
+        mean, var = posterior_predictive(xh, yh, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
+                                         rep(tasks.kernel), rep(tasks.noise_std))
+        pi, ei = exact_expected_improvement(mean, var, inc)
+        use = rep(tasks.exact).unsqueeze(1)
+        target, gain = torch.where(use, pi, target), torch.where(use, ei, gain)
+    scale = value_scale(yh, valid)  # (S, 1) float64
+    pool_var = tasks.y.double().var(1).clamp_min(1e-12)  # (B,)
+    pool_var = pool_var.unsqueeze(1).expand(B, P).reshape(S, 1)
+    imp_weight = (scale.square() / (scale.square() + pool_var)).squeeze(1)
+    return target.float(), (gain / scale).float(), imp_weight.float()
+
+
+def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
+    """Build step ``step``'s batch from a task sampler (deterministic in (cfg.seed, step)).
+
+    Args:
+        cfg: a :class:`~icee_bo.config.TrainConfig`.
+        step: the step; seeds the data.
+        sampler: draws the tasks; default ``GPPrior(cfg.prior)``.
+    """
+    gen = data_generator(cfg.seed, step)
+    n = int(torch.randint(cfg.n_range[0], cfg.n_range[1] + 1, (1,), generator=gen))
+    tasks = (sampler or GPPrior(cfg.prior))(cfg.batch_size, n, gen)
+    B, N, D = tasks.x.shape
+    P = cfg.prefixes
+    # this step's longest history: t_max, t_max/2 or t_max/4 (short steps are cheap)
+    frac = (1.0, 0.5, 0.25)[int(torch.multinomial(torch.tensor([0.3, 0.4, 0.3]), 1, generator=gen))]
+    t_cap = max(1, min(round(cfg.t_max * frac), N - 1))
+    # history lengths in [1, t_cap], skewed towards short histories
+    t = 1 + torch.floor((t_cap - 1) * torch.rand(B, P, generator=gen) ** 1.2).long()  # (B, P)
+    T = int(t.max())
+    traj = rollout(tasks, cfg.policy, T + 1, gen)  # one more step: the sparse objective's action
+    hist = traj.index[:, :T]  # (B, T)
+    xh = tasks.x.gather(1, hist.unsqueeze(-1).expand(-1, -1, D))  # (B, T, D)
+    valid = torch.arange(T).view(1, 1, T) < t.unsqueeze(-1)  # (B, P, T)
+    S = B * P
+    rep = lambda v: v.unsqueeze(1).expand(B, P, *v.shape[1:]).reshape(S, *v.shape[1:])  # (B, ...) -> (S, ...)
+    yh = traj.y[:, :T]
+    incumbent = torch.where(valid, yh.unsqueeze(1), math.inf).min(-1).values  # (B, P)
+    evaluated = torch.zeros(B, P, N, dtype=torch.bool)
+    evaluated.scatter_(2, hist.unsqueeze(1).expand(B, P, T), valid)
+    batch = Batch(xh=rep(xh), yh=rep(yh), valid=valid.reshape(S, T), d=rep(tasks.d), xq=None, q_valid=None)
+    if cfg.objective == "dense":
+        Q = min(cfg.queries, N)
+        keys = torch.rand(B, P, N, generator=gen).masked_fill(evaluated, 2.0)
+        qi = keys.topk(Q, dim=-1, largest=False).indices  # (B, P, Q) uniform among unevaluated
+        batch.q_valid = (keys.gather(-1, qi) < 2.0).reshape(S, Q)
+        # (B, N, D) -> (B, P, N, D) -> the queries' rows (B, P, Q, D) -> (S, Q, D)
+        batch.xq = tasks.x.unsqueeze(1).expand(B, P, N, D).gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
+        batch.target, batch.improvement, batch.imp_weight = _dense_labels(
+            tasks, qi, batch.xq, batch.xh, batch.yh, batch.valid, incumbent, cfg.targets == "exact")
+    else:
+        batch.xq = rep(tasks.x)
+        batch.q_valid = ~evaluated.reshape(S, N)
+        batch.action = traj.index.gather(1, t).reshape(S)  # the (t+1)-th action
+        batch.c = return_to_go(traj.y).gather(1, t).reshape(S)
+        prob = traj.prob.gather(1, t)
+        if cfg.weighting == "importance":
+            batch.weight = importance_weights(prob, traj.n_remaining.gather(1, t)).reshape(S)
+        else:
+            batch.weight = torch.ones(S)
+    return batch
+
+
+def prior_batches(cfg, sampler: TaskSampler | None = None) -> BatchSource:
+    """``step -> make_batch(cfg, step, sampler)``: the batch source of a prior."""
+    return lambda step: make_batch(cfg, step, sampler)
+
+
+def logged_batch(logs: list, cfg, step: int) -> Batch:
+    """A sparse-objective batch from validated logs (deterministic in (cfg.seed, step)).
+
+    Each of ``cfg.batch_size`` drawn trajectories gives ``cfg.prefixes`` steps t: the
+    history is its first t evaluations, the action the (t+1)-th, with its return-to-go
+    and weight ``U(a)/π(a)`` (``cfg.weighting="importance"``) or 1 (``"none"``).
+
+    Args:
+        logs: :class:`~icee_bo.logged_trajectories.LoggedTrajectory` list, validated.
+        cfg: a :class:`~icee_bo.config.TrainConfig`; step: the step.
+    """
+    gen = data_generator(cfg.seed, step)
+    B, P, D = cfg.batch_size, cfg.prefixes, cfg.model.d_max
+    which = torch.randint(0, len(logs), (B,), generator=gen).tolist()
+    rows = [(logs[w], int(torch.randint(1, min(len(logs[w].index), cfg.t_max + 1), (1,), generator=gen)))
+            for w in which for _ in range(P)]
+    S = len(rows)
+    T = max(t for _, t in rows)
+    N = max(len(tr.candidates) for tr, _ in rows)
+    xh, yh = torch.zeros(S, T, D), torch.zeros(S, T)
+    valid = torch.zeros(S, T, dtype=torch.bool)
+    xq, q_valid = torch.zeros(S, N, D), torch.zeros(S, N, dtype=torch.bool)
+    d, action, c = (torch.zeros(S, dtype=torch.long) for _ in range(3))
+    weight = torch.ones(S)
+    for s, (tr, t) in enumerate(rows):
+        n, dim = tr.candidates.shape
+        X = torch.as_tensor(tr.candidates, dtype=torch.float32)
+        xh[s, :t, :dim] = X[tr.index[:t]]
+        yh[s, :t] = torch.as_tensor(tr.y[:t], dtype=torch.float32)
+        valid[s, :t] = True
+        xq[s, :n, :dim] = X
+        q_valid[s, :n] = True
+        q_valid[s, tr.index[:t]] = False
+        d[s], action[s] = dim, int(tr.index[t])
+        c[s] = return_to_go(torch.as_tensor(tr.y[: t + 1]))[-1]
+        if cfg.weighting == "importance" and tr.prob is not None:
+            weight[s] = importance_weights(torch.tensor(tr.prob[t]), torch.tensor(n - t))
+    return Batch(xh=xh, yh=yh, valid=valid, d=d, xq=xq, q_valid=q_valid, action=action, c=c, weight=weight)
+
+
+def logged_batches(logs: list, cfg) -> BatchSource:
+    """``step -> logged_batch(logs, cfg, step)``: the batch source of logged trajectories."""
+    return lambda step: logged_batch(logs, cfg, step)
