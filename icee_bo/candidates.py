@@ -48,10 +48,11 @@ def to_unit_cube(X: np.ndarray, reference: np.ndarray | None = None) -> np.ndarr
     """
     ref = X if reference is None else reference
     lo, hi = ref.min(0), ref.max(0)
-    span = hi - lo
+    # halved so that bounds near ±1.8e308 cannot overflow the span
+    span = hi / 2 - lo / 2
     out = np.full(X.shape, 0.5, dtype=np.float64)
     ok = span > 0
-    out[:, ok] = (X[:, ok] - lo[ok]) / span[ok]
+    out[:, ok] = (X[:, ok] / 2 - lo[ok] / 2) / span[ok]
     return out
 
 
