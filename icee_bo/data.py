@@ -80,9 +80,10 @@ def data_generator(seed: int, step: int) -> torch.Generator:
     return torch.Generator().manual_seed((seed * 1_000_003 + step) % (2**63 - 1))
 
 
-def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, xq: torch.Tensor, xh: torch.Tensor, yh: torch.Tensor,
-                  valid: torch.Tensor, incumbent: torch.Tensor, exact: bool) -> tuple[torch.Tensor, ...]:
-    """PI and EI labels of the queries ``qi`` ``(B, P, Q)``; see the module docstring."""
+def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq: torch.Tensor, xh: torch.Tensor,
+                  yh: torch.Tensor, valid: torch.Tensor, incumbent: torch.Tensor, exact: bool) -> tuple[torch.Tensor, ...]:
+    """PI and EI labels of the queries ``qi`` ``(B, P, Q)`` (histories ``hist_idx`` ``(B, P, T)``);
+    see the module docstring."""
     B, P, Q = qi.shape
     S = B * P
     y_q = tasks.y.unsqueeze(1).expand(B, P, -1).gather(-1, qi).reshape(S, Q).double()
@@ -91,6 +92,11 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, xq: torch.Tensor, xh: torc
     gain = (inc.unsqueeze(1) - y_q).clamp_min(0.0)
     if exact and bool(tasks.exact.any()):
         rep = lambda v: v.unsqueeze(1).expand(B, P, *v.shape[1:]).reshape(S, *v.shape[1:])
+        if tasks.latent is not None:  # the kernel's own coordinates (after the input warp)
+            D = tasks.latent.shape[-1]
+            lat = tasks.latent.unsqueeze(1).expand(B, P, -1, D)
+            xh = lat.gather(2, hist_idx.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, -1, D)
+            xq = lat.gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
         mean, var = posterior_predictive(xh, yh, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
                                          rep(tasks.kernel), rep(tasks.noise_std))
         pi, ei = exact_expected_improvement(mean, var, inc)
@@ -141,7 +147,8 @@ def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
         # (B, N, D) -> (B, P, N, D) -> the queries' rows (B, P, Q, D) -> (S, Q, D)
         batch.xq = tasks.x.unsqueeze(1).expand(B, P, N, D).gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
         batch.target, batch.improvement, batch.imp_weight = _dense_labels(
-            tasks, qi, batch.xq, batch.xh, batch.yh, batch.valid, incumbent, cfg.targets == "exact")
+            tasks, qi, hist.unsqueeze(1).expand(B, P, T), batch.xq, batch.xh, batch.yh, batch.valid, incumbent,
+            cfg.targets == "exact")
     else:
         batch.xq = rep(tasks.x)
         batch.q_valid = ~evaluated.reshape(S, N)

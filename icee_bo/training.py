@@ -38,7 +38,7 @@ from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
 from icee_bo.decision import CandidateScorer, choose
 from icee_bo.errors import TrainingError
 from icee_bo.model import ICEEModel
-from icee_bo.priors import GPPrior
+from icee_bo.priors import GPPrior, TaskBatch
 from icee_bo.errors import InputError
 
 __all__ = ["batch_loss", "validation_auc", "train", "TrainingError"]
@@ -88,7 +88,7 @@ def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | No
             count = cfg.val_tasks // len(dims) + (k < cfg.val_tasks % len(dims))
             if count:
                 parts.append(GPPrior(dataclasses.replace(p, d_min=d, d_max=d))(count, cfg.val_n, gen))
-        tasks = type(parts[0])(**{f.name: torch.cat([getattr(t, f.name) for t in parts]) for f in dataclasses.fields(parts[0])})
+        tasks = TaskBatch.concat(parts)
     else:
         tasks = sampler(cfg.val_tasks, cfg.val_n, gen)
     n = tasks.x.shape[1]

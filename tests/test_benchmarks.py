@@ -44,10 +44,10 @@ def test_resume_skips_finished_and_survives_a_torn_line(tmp_path, monkeypatch):
 def test_crashed_run_is_recorded_and_others_go_on(tmp_path, monkeypatch):
     real = runner.make_method
 
-    def flaky(name, model=None):
+    def flaky(name, model=None, task=None):
         if name == "gp-ei":
             raise RuntimeError("boom")
-        return real(name, model)
+        return real(name, model, task)
 
     monkeypatch.setattr(runner, "make_method", flaky)
     recs = run_all(SPECS[:1], ["gp-ei", "random"], [0], 3, tmp_path, progress=False)

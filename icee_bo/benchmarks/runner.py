@@ -22,21 +22,33 @@ from icee_bo.errors import InputError
 
 __all__ = ["METHODS", "make_method", "initial_indices", "regret_curves", "run_one", "run_all", "read_records", "run_key"]
 
-METHODS = ("icee-greedy", "icee-sample", "gp-ei", "gp-pi", "gp-ucb", "gp-ts", "random")
+METHODS = ("icee-greedy", "icee-sample", "icee-greedy-pi", "icee-greedy-ei", "icee-sample-pi", "icee-sample-ei",
+           "gp-ei", "gp-pi", "gp-ucb", "gp-ts", "random", "oracle-pi", "oracle-ei", "oracle-ucb", "oracle-ts")
 
 
-def make_method(name: str, model: str | None = None):
-    """A proposer by name; ``model`` is an ICEE checkpoint folder (default: the shipped model).
+def make_method(name: str, model: str | None = None, task=None):
+    """A proposer by name.
+
+    ``icee-<mode>`` uses the model's default acquisition, ``icee-<mode>-<pi|ei>`` a given one;
+    ``model`` is an ICEE checkpoint folder (default: the shipped model). ``oracle-*`` need a
+    gp-prior ``task`` (its true hyperparameters).
 
     Raises:
-        ValueError: unknown name (the message lists :data:`METHODS`).
+        InputError: unknown name (the message lists :data:`METHODS`), or an oracle without a GP task.
     """
     if name not in METHODS:
         raise InputError(f"Unknown method {name!r}; valid methods are {list(METHODS)}")
     if name.startswith("icee-"):
         from icee_bo.optimizer import Optimizer
 
-        return Optimizer(model=model, mode=name.split("-", 1)[1])
+        parts = name.split("-")
+        return Optimizer(model=model, mode=parts[1], acquisition=parts[2] if len(parts) > 2 else None)
+    if name.startswith("oracle-"):
+        from icee_bo.baselines.oracle import OracleGP
+
+        if task is None or task.hyper is None:
+            raise InputError(f"{name} needs a gp-prior task (the true hyperparameters are known only there)")
+        return OracleGP(task.hyper, rule=name.split("-", 1)[1])
     from icee_bo import baselines
 
     return {"gp-ei": baselines.GPEI, "gp-pi": baselines.GPPI, "gp-ucb": baselines.GPUCB,
@@ -81,7 +93,7 @@ def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None =
         rec.update(suite=task.suite, task=task.name, n=int(task.X.shape[0]), d=int(task.X.shape[1]))
         init = initial_indices(task.name, len(task.X), seed, n_init)
         obs_rng = np.random.default_rng([seed, 99])
-        opt = make_method(method, model)
+        opt = make_method(method, model, task)
         f = lambda i: task.observe(i, obs_rng)
         t0 = time.perf_counter()
         res = opt.minimize(f, task.X, budget=min(budget, len(task.X)), seed=seed, initial_indices=init, by_index=True)
@@ -138,8 +150,11 @@ def run_all(specs: list[dict], methods: list[str], seeds: list[int], budget: int
     for m in methods:
         if m not in METHODS:
             raise InputError(f"Unknown method {m!r}; valid methods are {list(METHODS)}")
-    if any(m.startswith("icee") for m in methods):
-        make_method("icee-greedy", model)  # a bad checkpoint fails here, before any run starts
+    for m in methods:
+        if m.startswith("icee"):
+            make_method(m, model)  # a bad checkpoint or an acquisition it lacks fails here, before any run
+        if m.startswith("oracle") and any(s["kind"] != "gp" for s in specs):
+            raise InputError(f"{m} runs on the gp-prior suite only (it needs the true GP hyperparameters)")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     done = {r["key"]: r for r in read_records(out) if r.get("status") == "ok" or not retry_failed}

@@ -49,6 +49,7 @@ class Task:
         X: ``(N, d)`` candidates in the problem's own units.
         values: ``(N,)`` true objective (lower is better), for regret.
         observe: ``(index, rng) -> observed value`` (noise, or a table seed draw).
+        hyper: the true GP hyperparameters (gp-prior tasks only; for the oracle methods).
     """
 
     suite: str
@@ -56,6 +57,7 @@ class Task:
     X: np.ndarray
     values: np.ndarray
     observe: Callable[[int, np.random.Generator], float]
+    hyper: object = None
 
 
 def _exact(values: np.ndarray):
@@ -73,7 +75,11 @@ def _gp_task(d: int, n: int, k: int, variant: str) -> Task:
     observe = _exact(f)
     if noise > 0:
         observe = lambda i, rng, f=f, s=noise: float(f[i] + s * rng.standard_normal())
-    return Task("gp-prior", f"gp-{variant}-d{d}-n{n}-f{k}", X, f, observe)
+    from icee_bo.baselines.oracle import GPHyperparameters
+
+    hyper = GPHyperparameters(x=X, lengthscale=tb.lengthscale[0, :d].numpy(), outputscale=float(tb.outputscale[0]),
+                              noise_std=noise, kernel=int(tb.kernel[0]))
+    return Task("gp-prior", f"gp-{variant}-d{d}-n{n}-f{k}", X, f, observe, hyper)
 
 
 def _synthetic_task(name: str, dim: int | None, n: int, design: str, k: int) -> Task:

@@ -7,6 +7,7 @@ stream from ``(seed, step)`` and a resumed run sees exactly the same data.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -17,7 +18,8 @@ __all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_c
            "posterior_predictive", "exact_probability_of_improvement", "exact_expected_improvement"]
 
 KERNELS = ("rbf", "matern52")
-DESIGNS = ("uniform", "sobol", "grid")
+DESIGNS = ("uniform", "sobol", "grid", "table")
+DEFAULT_DESIGNS = ("uniform", "sobol", "grid")
 
 
 @dataclass(frozen=True)
@@ -43,6 +45,25 @@ class GPPriorConfig:
             ``a, b`` log-uniform in ``[1/warp_strength, warp_strength]``; with ``a = b = 1``
             it is the identity. Observed values are warped the same way as ``f``.
         warp_strength: see ``warp_prob`` (>= 1).
+        irrelevant_prob: per task, each active dimension is irrelevant with this probability
+            (its lengthscale is multiplied by 1000, so ``f`` hardly varies along it), as in
+            real search spaces where a few hyperparameters matter; at least one stays relevant.
+        input_warp_prob: per task, each dimension's coordinates pass through a Kumaraswamy
+            CDF ``1 - (1 - u^a)^b`` (``a, b`` log-uniform in ``[1/input_warp_strength,
+            input_warp_strength]``) before the kernel: a log-scaled or saturating parameter.
+            The task keeps the kernel's coordinates (``TaskBatch.latent``), so its exact
+            posterior stays known.
+        input_warp_strength: see ``input_warp_prob`` (>= 1).
+        heavy_noise_prob: probability that a noisy task's noise is Student-t with 3 degrees
+            of freedom (outliers) instead of Gaussian; its posterior is then not Gaussian,
+            so ``exact`` is False for it.
+        sum_kernel_prob: probability that ``f`` is a sum of two independent draws, the
+            second with a 4x shorter lengthscale and a 0.1-0.5x output scale (structure at
+            two scales); ``exact`` is False for it.
+
+    The ``"table"`` design looks like an HPO table: each dimension is, with probability
+    0.6, an ordinal grid of 2-8 evenly spaced levels, else continuous; rows repeat
+    coordinates along every ordinal dimension.
     """
 
     d_min: int = 1
@@ -54,9 +75,14 @@ class GPPriorConfig:
     outputscale_range: tuple[float, float] = (0.5, 2.0)
     noise_prob: float = 0.0
     noise_range: tuple[float, float] = (1e-3, 0.1)
-    designs: tuple[str, ...] = DESIGNS
+    designs: tuple[str, ...] = DEFAULT_DESIGNS
     warp_prob: float = 0.0
     warp_strength: float = 3.0
+    irrelevant_prob: float = 0.0
+    input_warp_prob: float = 0.0
+    input_warp_strength: float = 3.0
+    heavy_noise_prob: float = 0.0
+    sum_kernel_prob: float = 0.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.d_min <= self.d_max <= self.pad_to:
@@ -77,8 +103,12 @@ class GPPriorConfig:
             raise ConfigError(f"noise_prob must be in [0, 1], got {self.noise_prob}")
         if not 0.0 <= self.warp_prob <= 1.0:
             raise ConfigError(f"warp_prob must be in [0, 1], got {self.warp_prob}")
-        if self.warp_strength < 1.0:
-            raise ConfigError(f"warp_strength must be >= 1, got {self.warp_strength}")
+        for name in ("warp_strength", "input_warp_strength"):
+            if not getattr(self, name) >= 1.0:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("irrelevant_prob", "input_warp_prob", "heavy_noise_prob", "sum_kernel_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.lengthscale_spread < 1.0:
             raise ConfigError(f"lengthscale_spread must be >= 1, got {self.lengthscale_spread}")
 
@@ -98,7 +128,10 @@ class TaskBatch:
         noise_std: ``(B,)`` float64.
         kernel: ``(B,)`` int64 index into :data:`KERNELS`.
         exact: ``(B,)`` bool, True where the task is a draw from a GP with exactly these
-            hyperparameters (no output warp), so its posterior is known in closed form.
+            hyperparameters (no output warp, Gaussian noise, one kernel), so its posterior
+            is known in closed form.
+        latent: ``(B, N, pad_to)`` float32 coordinates the kernel was evaluated on (``x``
+            after the input warp), or None when they equal ``x``.
     """
 
     x: torch.Tensor
@@ -110,6 +143,19 @@ class TaskBatch:
     noise_std: torch.Tensor
     kernel: torch.Tensor
     exact: torch.Tensor
+    latent: torch.Tensor | None = None
+
+    @staticmethod
+    def concat(parts: list["TaskBatch"]) -> "TaskBatch":
+        """One batch of the tasks of ``parts`` (same N and ``pad_to``), in order."""
+        def cat(name):
+            vals = [getattr(p, name) for p in parts]
+            if all(v is None for v in vals):
+                return None
+            if name == "latent":  # a part without an input warp: its latent coordinates are x
+                vals = [p.x if v is None else v for p, v in zip(parts, vals)]
+            return torch.cat(vals)
+        return TaskBatch(**{f.name: cat(f.name) for f in dataclasses.fields(TaskBatch)})
 
 
 def _log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Tensor:
@@ -182,6 +228,12 @@ def _candidates(design: str, n: int, d: int, gen: torch.Generator) -> torch.Tens
     if design == "sobol":
         seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
         return torch.quasirandom.SobolEngine(d, scramble=True, seed=seed).draw(n).to(torch.float64)
+    if design == "table":  # ordinal columns with few levels, mixed with continuous ones
+        u = torch.rand(n, d, generator=gen, dtype=torch.float64)
+        ordinal = torch.rand(d, generator=gen) < 0.6
+        levels = torch.randint(2, 9, (d,), generator=gen).to(torch.float64)
+        snapped = torch.floor(u * levels) / (levels - 1)
+        return torch.where(ordinal, snapped, u)
     # grid: a random subset of the smallest lattice with at least n points
     m = max(2, math.ceil(n ** (1.0 / d)))
     cells = torch.randint(0, m, (n, d), generator=gen)
@@ -239,15 +291,44 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     base = _log_uniform(*cfg.lengthscale_range, (B, 1), gen) * d.to(torch.float64).sqrt().unsqueeze(1)
     spread = _log_uniform(1.0 / cfg.lengthscale_spread, cfg.lengthscale_spread, (B, D), gen)
     active = torch.arange(D).unsqueeze(0) < d.unsqueeze(1)
+    if cfg.irrelevant_prob > 0:  # each extra option draws nothing when off: old data streams are unchanged
+        irrelevant = (torch.rand(B, D, generator=gen) < cfg.irrelevant_prob) & active
+        keep = torch.randint(0, D, (B,), generator=gen) % d  # one relevant dimension per task at least
+        irrelevant[torch.arange(B), keep] = False
+        spread = torch.where(irrelevant, spread * 1000.0, spread)
     lengthscale = torch.where(active, base * spread, torch.full_like(spread, math.inf))
     outputscale = _log_uniform(*cfg.outputscale_range, (B,), gen)
-    K = kernel_matrix(x, x, torch.where(active, lengthscale, 1.0), outputscale, kernel)
+    latent = None
+    if cfg.input_warp_prob > 0:
+        warp_dim = (torch.rand(B, 1, D, generator=gen) < cfg.input_warp_prob)
+        ia = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
+        ib = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
+        u = x.clamp(1e-9, 1 - 1e-9)
+        latent = torch.where(warp_dim & active.unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
+    xk = x if latent is None else latent
+    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel)
     L = robust_cholesky(K)
     z = torch.randn(B, n, 1, generator=gen, dtype=torch.float64)
     f = (L @ z).squeeze(-1)
+    exact = torch.ones(B, dtype=torch.bool)
+    if cfg.sum_kernel_prob > 0:
+        two = torch.rand(B, generator=gen) < cfg.sum_kernel_prob
+        scale2 = outputscale * (0.1 + 0.4 * torch.rand(B, generator=gen, dtype=torch.float64))
+        K2 = kernel_matrix(xk, xk, torch.where(active, lengthscale / 4, 1.0), scale2, kernel)
+        f2 = (robust_cholesky(K2) @ torch.randn(B, n, 1, generator=gen, dtype=torch.float64)).squeeze(-1)
+        f = torch.where(two.unsqueeze(1), f + f2, f)
+        exact &= ~two
     noisy = torch.rand(B, generator=gen) < cfg.noise_prob
     noise_std = torch.where(noisy, _log_uniform(*cfg.noise_range, (B,), gen) * outputscale.sqrt(), 0.0)
-    y = f + noise_std.unsqueeze(1) * torch.randn(B, n, generator=gen, dtype=torch.float64)
+    eps = torch.randn(B, n, generator=gen, dtype=torch.float64)
+    if cfg.heavy_noise_prob > 0:
+        heavy = noisy & (torch.rand(B, generator=gen) < cfg.heavy_noise_prob)
+        # Student-t(3) scaled to unit variance: normal / sqrt(chi2_3 / 3) / sqrt(3)
+        chi2 = torch.randn(B, n, 3, generator=gen, dtype=torch.float64).square().sum(-1)
+        t3 = eps / (chi2 / 3).sqrt() / math.sqrt(3.0)
+        eps = torch.where(heavy.unsqueeze(1), t3, eps)
+        exact &= ~heavy
+    y = f + noise_std.unsqueeze(1) * eps
     warped = torch.zeros(B, dtype=torch.bool)
     if cfg.warp_prob > 0:  # draws nothing otherwise, so warp-free data streams are unchanged
         warped = torch.rand(B, generator=gen) < cfg.warp_prob
@@ -258,7 +339,8 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         y = torch.where(warped.unsqueeze(1), y_w, y)
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
-        outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=~warped,
+        outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
+        latent=None if latent is None else latent.float(),
     )
 
 
