@@ -83,6 +83,12 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
             raise ConfigError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}")
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ConfigError(f"{f.name} must be finite, got {v}")
+        if self.warmup > self.steps:
+            raise ConfigError(f"warmup ({self.warmup}) must not exceed steps ({self.steps})")
         if self.targets not in TARGETS:
             raise ConfigError(f"targets must be one of {TARGETS}, got {self.targets!r}")
         if not (math.isfinite(self.ei_weight) and self.ei_weight >= 0):

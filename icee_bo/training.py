@@ -25,7 +25,10 @@ import dataclasses
 import json
 import math
 import os
+import signal
+import threading
 import time
+import warnings
 from pathlib import Path
 from typing import Callable
 
@@ -44,6 +47,7 @@ from icee_bo.errors import InputError
 __all__ = ["batch_loss", "validation_auc", "train", "TrainingError"]
 
 TRAINER_STATE = "trainer_state.pt"
+RESUMABLE_CHANGES = ("steps", "val_every", "checkpoint_every_s")  # keys --resume may change (with a warning)
 METRICS = "metrics.jsonl"
 
 
@@ -170,24 +174,39 @@ def train(
         stop_after: stop (with a checkpoint) once this many steps are done, as an
             interruption would; the schedule still follows ``cfg.steps``.
 
+    Ctrl-C (``KeyboardInterrupt``) and ``SIGTERM`` end the current step, write a checkpoint
+    and a validation (so ``best/`` exists), and return; a time-limited run ends the same way.
+
     Returns:
-        Summary dict: steps done, last loss, best validation AUC, throughput.
+        Summary dict: steps done, last loss, best validation AUC, throughput, and
+        ``interrupted`` (True when a signal ended the run).
 
     Raises:
-        TrainingError: on a non-finite loss; the last good checkpoint stays in ``out``.
+        TrainingError: on a non-finite loss (the last good checkpoint stays in ``out``);
+            ``resume=True`` on a folder without a trainer state, or whose config differs
+            from ``cfg`` (the message lists the differing keys); ``resume=False`` on a folder
+            that already holds a run (nothing is overwritten).
     """
     out = Path(out)
     source = source if source is not None else prior_batches(cfg)
     rank, world = _dist()
     if cfg.batch_size % world:
         raise InputError(f"batch_size={cfg.batch_size} must be divisible by the world size {world}")
-    dev = torch.device(device)
+    dev = _device(device)
     start = 0
-    if resume and (out / TRAINER_STATE).is_file():
+    if resume:
+        if not (out / TRAINER_STATE).is_file():
+            raise TrainingError(f"--resume: {out} has no {TRAINER_STATE}, so there is no run to resume "
+                                "(nothing was changed there)")
+        _check_same_config(out, cfg)
         model = load_model(out, device=dev).train()
         state = torch.load(out / TRAINER_STATE, weights_only=True, map_location=dev)
         start = int(state["step"])
+        _truncate_metrics(out / METRICS, start)
     else:
+        if (out / TRAINER_STATE).is_file() or (out / "model.safetensors").is_file():
+            raise TrainingError(f"{out} already holds a model; pass resume=True (--resume) to continue it, "
+                                "or choose another folder")
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg.seed)
             model = ICEEModel(cfg.model).to(dev).train()
@@ -220,6 +239,10 @@ def train(
         torch.save({"step": step, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "best_val": best_val}, tmp)
         os.replace(tmp, out / TRAINER_STATE)
 
+    stop_signal: list[str] = []
+    previous = None
+    if rank == 0 and threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, lambda *_: stop_signal.append("SIGTERM"))
     bar = None
     if progress and rank == 0:
         from tqdm import tqdm
@@ -232,7 +255,19 @@ def train(
     loss_val = math.nan
     shard = cfg.batch_size * cfg.prefixes // world
     step = start
+    last_val_step = -1
     autocast = torch.autocast("cuda", dtype=torch.bfloat16) if dev.type == "cuda" else torch.autocast("cpu", enabled=False)
+    def validate(done: int, record: dict | None) -> dict:
+        nonlocal best_val, last_val_step
+        aucs = {a: validation_auc(model, cfg, sampler=val_sampler, acquisition=a) for a in model.cfg.acquisitions}
+        val = aucs[model.cfg.acquisition]
+        last_val_step = done
+        if val < best_val:
+            best_val = val
+            save_model(out / "best", model, {**extra, "step": done, "val_auc": val})
+        return {**(record or {"step": done}), "val_auc": val, **{f"val_auc_{a}": v for a, v in aucs.items()}}
+
+    interrupted = False
     try:
         for step in range(start, cfg.steps):
             ta = time.time()
@@ -265,13 +300,7 @@ def train(
                 record = {"step": done, "loss": loss_val, "lr": sched.get_last_lr()[0], "seq_per_s": seqs / el,
                           "data_share": data_time / el, "elapsed_s": time.time() - t0}
             if rank == 0 and (done % cfg.val_every == 0 or done == cfg.steps):
-                aucs = {a: validation_auc(model, cfg, sampler=val_sampler, acquisition=a) for a in model.cfg.acquisitions}
-                val = aucs[model.cfg.acquisition]
-                record = {**(record or {"step": done, "loss": loss_val}), "val_auc": val,
-                          **{f"val_auc_{a}": v for a, v in aucs.items()}}
-                if val < best_val:
-                    best_val = val
-                    save_model(out / "best", model, {**extra, "step": done, "val_auc": val})
+                record = validate(done, record)
             if rank == 0 and record is not None:
                 metrics.write(json.dumps(record) + "\n")
                 metrics.flush()
@@ -284,15 +313,85 @@ def train(
             if time.time() - last_ckpt > cfg.checkpoint_every_s:
                 checkpoint(done)
                 last_ckpt = time.time()
+            if stop_signal:
+                interrupted = True
+                break
             if time_limit_s is not None and time.time() - t0 > time_limit_s:
                 break
             if stop_after is not None and done >= stop_after:
                 break
+    except KeyboardInterrupt:
+        interrupted = True  # the step in flight is dropped; everything before it is kept below
+    try:
+        if rank == 0 and step > start and last_val_step != step and (interrupted or step < cfg.steps):
+            rec = validate(step, None)  # an interrupted or time-limited run still leaves best/
+            metrics.write(json.dumps(rec) + "\n")
         checkpoint(step)
     finally:
         if bar is not None:
             bar.close()
         if metrics is not None:
             metrics.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     el = max(1e-9, data_time + model_time)
-    return {"steps": step, "loss": loss_val, "best_val_auc": best_val, "seq_per_s": seqs / el, "data_share": data_time / el}
+    return {"steps": step, "loss": loss_val, "best_val_auc": best_val, "seq_per_s": seqs / el,
+            "data_share": data_time / el, "interrupted": interrupted}
+
+
+def _device(device: str) -> torch.device:
+    """The torch device, with a one-line error where it is not available."""
+    try:
+        dev = torch.device(device)
+    except RuntimeError as e:
+        raise InputError(f"Unknown device {device!r}: {e}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise InputError(f"device {device!r} asked for, but this torch build has no usable CUDA "
+                         f"(torch {torch.__version__}, cuda available: False)")
+    return dev
+
+
+def _check_same_config(out: Path, cfg: TrainConfig) -> None:
+    """Refuse to resume a run whose saved config differs from ``cfg``, naming the keys."""
+    from icee_bo.config import config_from_dict
+
+    path = out / "train_config.toml"
+    if not path.is_file():
+        raise TrainingError(f"--resume: {path} is missing, so the run's config cannot be checked")
+    import tomllib
+
+    saved = config_to_dict(config_from_dict(TrainConfig, tomllib.loads(path.read_text())))
+    now = config_to_dict(cfg)
+
+    def diff(a, b, prefix=""):
+        out_ = []
+        for k in sorted(set(a) | set(b)):
+            if isinstance(a.get(k), dict) and isinstance(b.get(k), dict):
+                out_ += diff(a[k], b[k], prefix + k + ".")
+            elif a.get(k) != b.get(k):
+                out_.append(f"{prefix}{k}: {a.get(k)!r} -> {b.get(k)!r}")
+        return out_
+    changed = diff(saved, now)
+    # the data stream and model do not depend on these; a longer run (steps) reshapes the lr schedule
+    soft = [c for c in changed if c.split(":")[0] in RESUMABLE_CHANGES]
+    hard = [c for c in changed if c not in soft]
+    if hard:
+        raise TrainingError("--resume with a changed config would not continue the same run; differences: "
+                            + "; ".join(changed))
+    if soft:
+        warnings.warn("--resume with changed settings: " + "; ".join(soft), RuntimeWarning, stacklevel=3)
+
+
+def _truncate_metrics(path: Path, step: int) -> None:
+    """Drop metric records after ``step`` (written after the last checkpoint), so a resumed
+    run does not log those steps twice."""
+    if not path.is_file():
+        return
+    keep = []
+    for line in path.read_text().splitlines():
+        try:
+            if json.loads(line).get("step", 0) <= step:
+                keep.append(line)
+        except json.JSONDecodeError:
+            continue  # a torn last line
+    path.write_text("".join(k + "\n" for k in keep))

@@ -24,7 +24,8 @@ TINY = TrainConfig(
 
 
 def _losses(folder):
-    return [json.loads(l)["loss"] for l in open(os.path.join(folder, "metrics.jsonl"))]
+    recs = [json.loads(line) for line in open(os.path.join(folder, "metrics.jsonl"))]
+    return [r["loss"] for r in recs if "lr" in r]  # training-step records (not the validation of an interruption)
 
 
 def test_config_round_trip(tmp_path):
@@ -93,7 +94,7 @@ def test_non_finite_loss_stops_and_keeps_checkpoint(tmp_path, monkeypatch):
         return real(model, batch, cfg, denom) * float("nan")
 
     monkeypatch.setattr(training, "batch_loss", bad)
-    with pytest.raises(training.TrainingError, match="step 10"):
+    with pytest.raises(training.TrainingError, match="step 10"), pytest.warns(RuntimeWarning, match="steps: 10 -> 20"):
         training.train(dataclasses.replace(TINY, steps=20), tmp_path, resume=True, progress=False)
     assert (tmp_path / "model.safetensors").read_bytes() == before
 
