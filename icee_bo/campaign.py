@@ -1,10 +1,15 @@
 """Ask/tell campaigns for experiments that run outside Python.
 
-A :class:`Campaign` owns a candidate set, the values told so far, the pending points
-(asked, not yet told), its random stream and its proposer's per-candidate-set state
-(``Proposer.prepare``'s return value). ``Optimizer.minimize`` is a loop of ``ask`` and
-``tell`` on a campaign, so there is one decision loop, and the maximisation sign is
-converted in one place (:func:`~icee_bo.candidates.to_minimized`, here).
+A :class:`Campaign` owns a candidate set, its trials (asked, told, failed), its random
+stream and its proposer's per-candidate-set state (``Proposer.prepare``'s return value).
+``Optimizer.minimize`` is a loop of ``ask`` and ``tell`` on a campaign, so there is one
+decision loop, and the maximisation sign is converted in one place
+(:func:`~icee_bo.candidates.to_minimized`, here).
+
+Campaign files are JSON, validated against one schema (:data:`CAMPAIGN_SCHEMA`) on load,
+written atomically under a lock, and carry a revision: a save refuses to overwrite a
+revision it did not load, so two processes or two objects cannot silently drop each
+other's tells.
 """
 
 from __future__ import annotations
@@ -12,86 +17,214 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from icee_bo.candidates import as_candidate_array, fingerprint, to_minimized, to_unit_cube
+from icee_bo.candidates import as_candidate_array, fingerprint, is_log_scaled, to_minimized, to_unit_cube
 from icee_bo.errors import CampaignFileError, DecisionError, InputError
 
-__all__ = ["Campaign", "Asked", "Best", "encode_candidates"]
+__all__ = ["Campaign", "Asked", "Best", "encode_candidates", "CAMPAIGN_SCHEMA"]
 
 FILE_FORMAT = "icee-bo-campaign"
-FILE_VERSION = 1
+FILE_VERSION = 2
+STATUSES = ("pending", "told", "failed")
+
+_index = {"type": "integer", "minimum": 0}
+_time = {"type": ["number", "null"]}
+CAMPAIGN_SCHEMA: dict = {
+    "type": "object",
+    "required": ["format", "version", "revision", "fingerprint", "n", "maximize", "seed", "n_init", "trials",
+                 "rng_state", "candidates", "settings"],
+    "properties": {
+        "format": {"const": FILE_FORMAT},
+        "version": {"type": "integer", "const": FILE_VERSION},
+        "revision": {"type": "integer", "minimum": 0},
+        "fingerprint": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+        "n": {"type": "integer", "minimum": 1},
+        "maximize": {"type": "boolean"},
+        "seed": {"type": ["integer", "null"]},
+        "n_init": {"type": "integer", "minimum": 1},
+        "trials": {"type": "array", "items": {
+            "type": "object", "required": ["index", "status", "value", "asked_at", "told_at"],
+            "additionalProperties": False,
+            "properties": {"index": _index, "status": {"enum": list(STATUSES)}, "value": {"type": ["number", "null"]},
+                           "asked_at": _time, "told_at": _time}}},
+        "queue": {"type": "array", "items": _index},
+        "rng_state": {"type": "object"},
+        "candidates": {"type": "object", "required": ["kind", "data", "columns"], "properties": {
+            "kind": {"enum": ["array", "dataframe"]},
+            "data": {"type": "array", "items": {"type": "array"}},
+            "index": {"type": ["array", "null"]},
+            "columns": {"type": "array", "items": {
+                "type": "object", "required": ["name", "kind", "log"],
+                "properties": {"kind": {"enum": ["float", "integer", "bool", "categorical"]},
+                               "log": {"type": "boolean"}, "levels": {"type": "array"},
+                               "ordered": {"type": "boolean"}}}}}},
+        "settings": {"type": "object"},
+    },
+}
 
 
 class Asked(list):
-    """The indices returned by :meth:`Campaign.ask` (a list of int), with ``.rows``: the
-    candidates in their original form (DataFrame rows or array rows)."""
+    """The positions returned by :meth:`Campaign.ask` (a list of int), with ``.rows``: the
+    candidates in their original form, and ``.labels``: their DataFrame index labels
+    (the positions themselves for array candidates)."""
 
     rows: Any = None
+    labels: list | None = None
 
 
 @dataclass(frozen=True)
 class Best:
-    """The best candidate so far: its index, original row and (mean) value."""
+    """The best candidate so far: its position, original row and (mean) value."""
 
     index: int
     x: Any
     value: float
 
 
-def encode_candidates(candidates) -> tuple[np.ndarray, dict | None]:
-    """Numeric ``(N, d)`` encoding of candidates, and a description of DataFrame columns.
+def _py(v):
+    """A numpy scalar as the Python scalar it holds (so ``int`` columns come back as ``int``)."""
+    return v.item() if isinstance(v, np.generic) else v
 
-    DataFrame columns: floats as they are, integers as ordinal values, booleans as 0/1,
-    strings/categoricals one-hot (one column per level, levels sorted).
+
+def encode_candidates(candidates, log="auto") -> tuple[np.ndarray, dict]:
+    """Numeric ``(N, d)`` encoding of candidates, and the description needed to decode them.
+
+    Columns: floats as they are, integers as ordinal values, booleans as 0/1,
+    strings/categoricals one-hot (one column per level; a categorical's own level order,
+    else sorted). Log-scaled columns are encoded by ``log10``.
+
+    Args:
+        candidates: ``(N, d)`` array-like or a pandas DataFrame.
+        log: ``"auto"`` (log-scale each numeric column whose positive values span more than
+            a decade on a log-spaced grid, :func:`~icee_bo.candidates.is_log_scaled`), None
+            (none), or a list of column names (DataFrames) or positions (arrays).
 
     Raises:
-        ValueError: a column of another type (dates, complex numbers, mixed objects).
+        InputError: a column of another type (dates, complex numbers, mixed objects), or a
+            log-scaled column with values <= 0, or an unknown log column.
     """
     try:
         import pandas as pd
     except ImportError:  # pandas is optional
         pd = None
-    if pd is None or not isinstance(candidates, pd.DataFrame):
-        return as_candidate_array(candidates), None
-    df = candidates
-    if df.shape[0] == 0 or df.shape[1] == 0:
-        raise InputError(f"candidates must be non-empty, got a DataFrame of shape {df.shape}")
+    frame = pd is not None and isinstance(candidates, pd.DataFrame)
+    if not frame:
+        X = as_candidate_array(candidates)
+        names = list(range(X.shape[1]))
+        kinds = [("float", None, False)] * X.shape[1]
+        values = [X[:, j] for j in range(X.shape[1])]
+    else:
+        df = candidates
+        if df.shape[0] == 0 or df.shape[1] == 0:
+            raise InputError(f"candidates must be non-empty, got a DataFrame of shape {df.shape}")
+        if len(set(df.columns)) != len(df.columns):
+            raise InputError(f"DataFrame column names must be unique, got {list(df.columns)}")
+        names, kinds, values = [], [], []
+        for name in df.columns:
+            s = df[name]
+            kind = s.dtype.kind
+            names.append(_py(name))
+            if isinstance(s.dtype, pd.CategoricalDtype):
+                vals = s.astype(object)
+                if vals.isna().any():
+                    raise InputError(f"Column {name!r} has missing values")
+                kinds.append(("categorical", [_py(c) for c in s.cat.categories], bool(s.cat.ordered)))
+                values.append(vals.to_numpy())
+            elif kind in "OSU" or pd.api.types.is_string_dtype(s.dtype):
+                vals = s.astype(object)
+                if not all(isinstance(v, str) for v in vals):
+                    bad = next(v for v in vals if not isinstance(v, str))
+                    raise InputError(f"Column {name!r} mixes strings with {type(bad).__name__} values ({bad!r}); "
+                                     "expected numbers, booleans or strings only")
+                kinds.append(("categorical", sorted(set(vals)), False))
+                values.append(vals.to_numpy())
+            elif kind == "b":
+                kinds.append(("bool", None, False))
+                values.append(s.to_numpy(dtype=np.float64))
+            elif kind in "iu":
+                kinds.append(("integer", None, False))
+                values.append(s.to_numpy(dtype=np.float64))
+            elif kind == "f":
+                kinds.append(("float", None, False))
+                values.append(s.to_numpy(dtype=np.float64))
+            else:
+                raise InputError(f"Column {name!r} has unsupported dtype {s.dtype}; expected float, integer, bool, "
+                                 "string or categorical columns")
+    numeric = [j for j, (k, _, _) in enumerate(kinds) if k in ("float", "integer")]
+    if log == "auto":
+        logged = {j for j in numeric if np.isfinite(values[j]).all() and is_log_scaled(values[j])}
+    elif log is None:
+        logged = set()
+    else:
+        logged = set()
+        for c in list(log):
+            if c not in names:
+                raise InputError(f"log column {c!r} is not a column; columns are {names}")
+            j = names.index(c)
+            if j not in numeric:
+                raise InputError(f"log column {c!r} is not numeric")
+            if not (values[j] > 0).all():
+                raise InputError(f"log column {c!r} has values <= 0 (min {np.min(values[j])}), which have no logarithm")
+            logged.add(j)
     cols, spec = [], []
-    for name in df.columns:
-        s = df[name]
-        kind = s.dtype.kind
-        if isinstance(s.dtype, pd.CategoricalDtype) or kind in "OSU" or pd.api.types.is_string_dtype(s.dtype):
-            values = s.astype(object)
-            if not all(isinstance(v, str) for v in values):
-                bad = next(v for v in values if not isinstance(v, str))
-                raise InputError(f"Column {name!r} mixes strings with {type(bad).__name__} values ({bad!r}); "
-                                 "expected numbers, booleans or strings only")
-            levels = sorted(set(values))
-            cols.append(np.stack([(values == lv).to_numpy(dtype=np.float64) for lv in levels], 1))
-            spec.append({"name": str(name), "kind": "categorical", "levels": levels})
-        elif kind == "b":
-            cols.append(s.to_numpy(dtype=np.float64)[:, None])
-            spec.append({"name": str(name), "kind": "bool"})
-        elif kind in "iu":
-            cols.append(s.to_numpy(dtype=np.float64)[:, None])
-            spec.append({"name": str(name), "kind": "integer"})
-        elif kind == "f":
-            cols.append(s.to_numpy(dtype=np.float64)[:, None])
-            spec.append({"name": str(name), "kind": "float"})
+    for j, (kind, levels, ordered) in enumerate(kinds):
+        entry = {"name": names[j], "kind": kind, "log": j in logged}
+        if kind == "categorical":
+            entry.update(levels=levels, ordered=ordered)
+            cols.append(np.stack([(values[j] == lv).astype(np.float64) for lv in levels], 1))
         else:
-            raise InputError(f"Column {name!r} has unsupported dtype {s.dtype}; expected float, integer, bool, "
-                             "string or categorical columns")
+            cols.append((np.log10(values[j]) if j in logged else values[j])[:, None])
+        spec.append(entry)
     X = as_candidate_array(np.concatenate(cols, 1))
-    return X, {"columns": spec}
+    return X, {"kind": "dataframe" if frame else "array", "columns": spec,
+               "index": [_py(v) for v in candidates.index] if frame else None}
+
+
+def _optimizer_settings(opt) -> dict:
+    """What :meth:`Campaign.load` needs to rebuild the optimiser, and to check it."""
+    from icee_bo.checkpoints import model_digest
+
+    out = {"name": getattr(opt, "name", type(opt).__name__), "class": type(opt).__name__}
+    if hasattr(opt, "model") and hasattr(opt, "mode"):
+        out.update(mode=opt.mode, batch=opt.batch, acquisition=opt.acquisition, model_sha256=model_digest(opt.model),
+                   model_path=opt.model_path)
+    return out
+
+
+def _make_optimizer(settings: dict, where: str):
+    from icee_bo import baselines
+    from icee_bo.optimizer import Optimizer
+
+    cls = settings.get("class")
+    if cls == "Optimizer":
+        opt = Optimizer(model=settings.get("model_path"), mode=settings.get("mode", "greedy"),
+                        batch=settings.get("batch", "sample"), acquisition=settings.get("acquisition"))
+        from icee_bo.checkpoints import model_digest
+
+        got = model_digest(opt.model)
+        if got != settings.get("model_sha256"):
+            raise CampaignFileError(f"{where}: settings.model_sha256 does not match the model at "
+                                    f"{settings.get('model_path')!r} (it was replaced); pass optimizer= explicitly")
+        return opt
+    known = {"GPEI": baselines.GPEI, "GPPI": baselines.GPPI, "GPUCB": baselines.GPUCB,
+             "GPThompson": baselines.GPThompson, "RandomSearch": baselines.RandomSearch}
+    if cls not in known:
+        raise CampaignFileError(f"{where}: settings.class {cls!r} cannot be rebuilt; pass optimizer= explicitly")
+    return known[cls]()
 
 
 class Campaign:
     """Ask/tell optimisation over a fixed candidate set.
+
+    Methods take a candidate's *position* (0..N-1) unless ``by="label"`` is given, which
+    takes a DataFrame's index label instead.
 
     Args:
         candidates: ``(N, d)`` array-like, or a pandas DataFrame (see :func:`encode_candidates`).
@@ -99,6 +232,7 @@ class Campaign:
         seed: seed of the campaign's random stream (saved with the campaign).
         optimizer: a proposer (default ``Optimizer()``, the shipped ICEE model).
         n_init: points proposed at random before the first value is told.
+        log: log-scaled columns: ``"auto"`` (default), None, or a list (see :func:`encode_candidates`).
 
     Example:
         >>> import numpy as np
@@ -110,12 +244,20 @@ class Campaign:
         0.2
     """
 
-    def __init__(self, candidates, maximize: bool = False, seed: int | None = 0, optimizer=None, n_init: int = 1):
+    def __init__(self, candidates, maximize: bool = False, seed: int | None = 0, optimizer=None, n_init: int = 1,
+                 log="auto"):
+        if seed is not None:
+            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+                raise InputError(f"seed must be an integer or None, got {seed!r}")
+            seed = int(seed)
+        if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or n_init < 1:
+            raise InputError(f"n_init must be a positive integer, got {n_init!r}")
         self.candidates = candidates
-        self.X, self._columns = encode_candidates(candidates)
+        self.X, self._spec = encode_candidates(candidates, log)
+        self._frame = self._spec["kind"] == "dataframe"
         # rows in their original form, for results (arrays: the validated float array)
-        self._rows = candidates if self._columns is not None else (
-            candidates if isinstance(candidates, np.ndarray) and candidates.ndim == 2 else self.X)
+        self._rows = candidates if self._frame else (
+            candidates if isinstance(candidates, np.ndarray) and candidates.ndim == 2 else as_candidate_array(candidates))
         if optimizer is None:
             from icee_bo.optimizer import Optimizer
 
@@ -123,18 +265,17 @@ class Campaign:
         d_max = getattr(optimizer, "d_max", None)
         if d_max is not None and self.X.shape[1] > d_max:
             raise InputError(f"candidates encode to d={self.X.shape[1]} columns, but the model supports at most d_max={d_max}")
-        if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or n_init < 1:
-            raise InputError(f"n_init must be a positive integer, got {n_init!r}")
         self.optimizer = optimizer
         self.maximize = bool(maximize)
-        self.n_init = n_init
+        self.n_init = int(n_init)
         self.seed = seed
         self.rng = np.random.default_rng(seed)
-        self._told: list[tuple[int, float]] = []  # (index, value as told), in order
-        self._pending: list[int] = []
-        self._queue: list[int] = []  # enqueued indices, asked before any proposal
+        self._trials: list[dict] = []  # {"index", "status", "value", "asked_at", "told_at"}, in order
+        self._queue: list[int] = []  # enqueued positions, asked before any proposal
         self._fingerprint = fingerprint(self.X)
         self._state = None  # the proposer's state for this candidate set, made at the first proposal
+        self._revision: int | None = None  # the file revision this object loaded or last saved
+        self._labels = list(self._spec["index"]) if self._frame else None
 
     # -- state -----------------------------------------------------------------------
     @property
@@ -143,73 +284,109 @@ class Campaign:
         return self.X.shape[0]
 
     @property
+    def log_columns(self) -> list:
+        """Names (DataFrames) or positions (arrays) of the columns encoded on a log scale."""
+        return [c["name"] for c in self._spec["columns"] if c["log"]]
+
+    def _with(self, status: str) -> list[int]:
+        return [t["index"] for t in self._trials if t["status"] == status]
+
+    @property
     def pending(self) -> list[int]:
-        """Indices asked and not yet told."""
-        return list(self._pending)
+        """Positions asked and not yet told, failed or released."""
+        return self._with("pending")
+
+    @property
+    def failed(self) -> list[int]:
+        """Positions marked failed: never proposed again, never counted as a value."""
+        return self._with("failed")
 
     @property
     def history(self) -> list[dict]:
         """Every tell in order: ``{"index", "x", "value"}`` (``x`` in the original form)."""
-        return [{"index": i, "x": self.row(i), "value": v} for i, v in self._told]
+        return [{"index": t["index"], "x": self.row(t["index"]), "value": t["value"]}
+                for t in self._trials if t["status"] == "told"]
 
     def row(self, i: int):
-        """Candidate ``i`` in its original form (a DataFrame row as a dict, or an array row)."""
-        if self._columns is not None:
-            return self._rows.iloc[int(i)].to_dict()
+        """Candidate at position ``i`` in its original form: a dict of Python scalars (ints
+        stay ints) for a DataFrame, else an array row."""
+        if self._frame:
+            return {c: _py(self._rows[c].iat[int(i)]) for c in self._rows.columns}
         return self._rows[int(i)]
 
     def _means(self) -> tuple[np.ndarray, np.ndarray]:
-        """Unique told indices (first-tell order) and the mean of their values."""
+        """Unique told positions (first-tell order) and the mean of their values."""
         sums: dict[int, list[float]] = {}
-        for i, v in self._told:
-            sums.setdefault(i, []).append(v)
+        for t in self._trials:
+            if t["status"] == "told":
+                sums.setdefault(t["index"], []).append(t["value"])
         idx = np.array(list(sums), dtype=np.int64)
         return idx, np.array([float(np.mean(v)) for v in sums.values()])
 
     @property
     def best(self) -> Best | None:
         """Best candidate by mean told value, or None before the first tell."""
-        if not self._told:
-            return None
         idx, mean = self._means()
+        if len(idx) == 0:
+            return None
         k = int(np.argmin(to_minimized(mean, self.maximize)))
         return Best(index=int(idx[k]), x=self.row(int(idx[k])), value=float(mean[k]))
 
+    def __repr__(self) -> str:
+        best = self.best
+        b = "none yet" if best is None else f"{best.value:.6g} at {best.index}"
+        return (f"Campaign(n={self.n}, d={self.X.shape[1]}, {'maximize' if self.maximize else 'minimize'}, "
+                f"told={len(self._means()[0])}, pending={len(self.pending)}, failed={len(self.failed)}, best={b}, "
+                f"optimizer={getattr(self.optimizer, 'name', type(self.optimizer).__name__)})")
+
+    # -- positions and labels --------------------------------------------------------
+    def _position(self, index, by: str = "position") -> int:
+        if by == "label":
+            if not self._frame:
+                raise InputError("by='label' needs DataFrame candidates; array candidates have positions only")
+            try:
+                return self._labels.index(_py(index))
+            except ValueError:
+                raise InputError(f"label {index!r} is not in the candidates' index (e.g. {self._labels[:3]}...)") from None
+        if by != "position":
+            raise InputError(f"by must be 'position' or 'label', got {by!r}")
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
+            raise InputError(f"index must be an integer candidate position, got {index!r}")
+        if not 0 <= int(index) < self.n:
+            hint = " (to pass a DataFrame index label, use by='label')" if self._frame else ""
+            raise InputError(f"index {index} is not in the candidate set [0, {self.n - 1}]{hint}")
+        return int(index)
+
     # -- ask / tell --------------------------------------------------------------------
-    def enqueue(self, indices) -> None:
+    def enqueue(self, indices, by: str = "position") -> None:
         """Have the next asks return these candidates first, in order (an explicit initial design).
 
         Raises:
-            InputError: a non-integer, out-of-range, repeated, evaluated or pending index.
+            InputError: a bad, repeated, evaluated, pending or failed candidate.
         """
         new = []
+        busy = set(self._queue) | {t["index"] for t in self._trials}
         for i in list(indices):
-            if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)) or not 0 <= int(i) < self.n:
-                raise InputError(f"enqueued index {i!r} is not a candidate index in [0, {self.n - 1}]")
-            if int(i) in self._queue or int(i) in new or int(i) in self._pending or int(i) in self._means()[0]:
-                raise InputError(f"enqueued index {int(i)} is already enqueued, pending or evaluated")
-            new.append(int(i))
+            p = self._position(i, by)
+            if p in busy or p in new:
+                raise InputError(f"enqueued index {p} is already enqueued, pending, evaluated or failed")
+            new.append(p)
         self._queue += new
 
-    def _excluded(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _choose(self, q: int) -> tuple[list[int], bool]:
+        """``q`` new positions (enqueued first, then random, then proposed) and whether the proposer ran."""
         idx, mean = self._means()
         excluded = np.zeros(self.n, dtype=bool)
-        excluded[idx] = True
-        excluded[self._pending] = True
-        return idx, mean, excluded
-
-    def _choose(self, q: int) -> tuple[list[int], bool]:
-        """``q`` new indices (enqueued first, then random, then proposed) and whether the proposer ran."""
-        idx, mean, excluded = self._excluded()
+        excluded[[t["index"] for t in self._trials]] = True  # told, pending and failed
         free = int((~excluded).sum())
         if q > free:
-            raise InputError(f"Asked for {q} points but only {free} candidates are neither evaluated nor pending")
+            raise InputError(f"Asked for {q} points but only {free} candidates are neither evaluated, pending nor failed")
         chosen = [i for i in self._queue if not excluded[i]][:q]
         excluded[chosen] = True
         # random until n_init points are told or pending; and while nothing is told, the
         # policy has nothing to condition on, so the whole batch is random
         left = q - len(chosen)
-        n_random = left if len(idx) == 0 else min(left, max(0, self.n_init - len(idx) - len(self._pending) - len(chosen)))
+        n_random = left if len(idx) == 0 else min(left, max(0, self.n_init - len(idx) - len(self.pending) - len(chosen)))
         if n_random:
             pick = self.rng.choice(np.nonzero(~excluded)[0], size=n_random, replace=False).tolist()
             chosen += pick
@@ -221,78 +398,210 @@ class Campaign:
             y = to_minimized(mean, self.maximize)
             new = [int(a) for a in self.optimizer.propose(self._state, idx, y, excluded, q - len(chosen), self.rng)]
             if len(set(new)) != len(new) or excluded[new].any():
-                raise DecisionError(f"{self.optimizer.name} proposed {new}, which repeats an evaluated, pending or "
-                                   "already chosen candidate")
+                raise DecisionError(f"{self.optimizer.name} proposed {new}, which repeats an evaluated, pending, "
+                                    "failed or already chosen candidate")
             chosen += new
         return chosen, proposed
 
-    def _ask_one(self) -> tuple[int, bool]:
-        """One index for the ``minimize`` loop (made pending), and whether the proposer chose it."""
-        chosen, proposed = self._choose(1)
-        self._pending += chosen
+    def _mark_asked(self, chosen: list[int]) -> None:
+        now = time.time()
+        self._trials += [{"index": int(a), "status": "pending", "value": None, "asked_at": now, "told_at": None}
+                         for a in chosen]
         self._queue = [i for i in self._queue if i not in chosen]
+
+    def _ask_one(self) -> tuple[int, bool]:
+        """One position for the ``minimize`` loop (made pending), and whether the proposer chose it."""
+        chosen, proposed = self._choose(1)
+        self._mark_asked(chosen)
         return chosen[0], proposed
 
     def ask(self, q: int = 1) -> Asked:
-        """Propose ``q`` distinct candidates, none evaluated or pending; they become pending.
+        """Propose ``q`` distinct candidates, none evaluated, pending or failed; they become pending.
 
         Enqueued candidates (:meth:`enqueue`) come first, then random ones until ``n_init``
         points are told or pending, then the optimiser's proposals.
 
+        Returns:
+            :class:`Asked`: positions, with ``.rows`` and ``.labels``.
+
         Raises:
-            InputError: ``q < 1`` or more points than remain unevaluated and not pending.
+            InputError: ``q < 1`` or more points than remain free.
             DecisionError: the optimiser's scores were not finite (nothing becomes pending).
         """
         if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or q < 1:
             raise InputError(f"q must be a positive integer, got {q!r}")
         chosen, _ = self._choose(int(q))
-        self._pending += chosen
-        self._queue = [i for i in self._queue if i not in chosen]
+        self._mark_asked(chosen)
         out = Asked(int(a) for a in chosen)
-        out.rows = self._rows.iloc[list(out)] if self._columns is not None else self._rows[list(out)]
+        out.rows = self._rows.iloc[list(out)] if self._frame else self._rows[list(out)]
+        out.labels = [self._labels[a] for a in out] if self._frame else list(out)
         return out
 
-    def tell(self, index: int, value: float) -> None:
-        """Record ``value`` for candidate ``index``; a repeated tell is a replicate (means are used).
+    def _pending_trial(self, p: int) -> dict | None:
+        return next((t for t in self._trials if t["index"] == p and t["status"] == "pending"), None)
+
+    def tell(self, index, value: float, by: str = "position") -> None:
+        """Record ``value`` for a candidate (its position, or its label with ``by="label"``);
+        a repeated tell is a replicate (means are used).
 
         Raises:
-            ValueError: ``index`` not in ``[0, N)`` or ``value`` NaN/inf; nothing is recorded then.
+            InputError: an unknown candidate, a failed one, or ``value`` NaN/inf; nothing is recorded then.
         """
-        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
-            raise InputError(f"index must be an integer candidate index, got {index!r}")
-        if not 0 <= int(index) < self.n:
-            raise InputError(f"index {index} is not in the candidate set [0, {self.n - 1}]")
+        p = self._position(index, by)
         try:
             v = float(value)
         except (TypeError, ValueError):
             raise InputError(f"value must be a real number, got {value!r}") from None
         if not math.isfinite(v):
             raise InputError(f"value must be finite, got {value!r} for index {index}")
-        self._told.append((int(index), v))
-        if int(index) in self._pending:
-            self._pending.remove(int(index))
+        if p in self.failed:
+            raise InputError(f"candidate {p} was marked failed; it takes no value")
+        now = time.time()
+        trial = self._pending_trial(p)
+        if trial is None:
+            trial = {"index": p, "status": "told", "value": v, "asked_at": None, "told_at": now}
+        else:
+            self._trials.remove(trial)  # trials are kept in the order they were told (pending ones where asked)
+            trial.update(status="told", value=v, told_at=now)
+        self._trials.append(trial)
+
+    def mark_failed(self, index, by: str = "position") -> None:
+        """A pending candidate's trial failed: it is never proposed again and never counts as a value.
+
+        Raises:
+            InputError: the candidate is not pending.
+        """
+        p = self._position(index, by)
+        trial = self._pending_trial(p)
+        if trial is None:
+            raise InputError(f"candidate {p} is not pending (pending: {self.pending[:10]}), so it cannot fail")
+        self._trials.remove(trial)
+        trial.update(status="failed", told_at=time.time())
+        self._trials.append(trial)
+
+    def release(self, index, by: str = "position") -> None:
+        """Give a pending candidate back to the pool (an abandoned trial): it may be proposed again.
+
+        Raises:
+            InputError: the candidate is not pending.
+        """
+        p = self._position(index, by)
+        trial = self._pending_trial(p)
+        if trial is None:
+            raise InputError(f"candidate {p} is not pending (pending: {self.pending[:10]}), so it cannot be released")
+        self._trials.remove(trial)
+
+    # -- inspection ----------------------------------------------------------------------
+    def to_dataframe(self):
+        """One row per trial, in order: the candidate's columns (original values), ``position``,
+        ``label`` (DataFrames), ``value``, ``replicates`` (tells of that candidate so far),
+        ``status``, ``asked_at`` and ``told_at`` (``pandas.Timestamp``, UTC).
+
+        Requires pandas.
+        """
+        import pandas as pd
+
+        rows, counts = [], {}
+        for t in self._trials:
+            i = t["index"]
+            if t["status"] == "told":
+                counts[i] = counts.get(i, 0) + 1
+            x = self.row(i)
+            cols = x if isinstance(x, dict) else {f"x{j}": float(v) for j, v in enumerate(x)}
+            rows.append({**cols, "position": i, **({"label": self._labels[i]} if self._frame else {}),
+                         "value": t["value"], "replicates": counts.get(i, 0), "status": t["status"],
+                         "asked_at": t["asked_at"], "told_at": t["told_at"]})
+        out = pd.DataFrame(rows)
+        for c in ("asked_at", "told_at"):
+            if c in out:
+                out[c] = pd.to_datetime(out[c], unit="s", utc=True)
+        return out
+
+    def to_csv(self, path: str | os.PathLike) -> None:
+        """Write :meth:`to_dataframe` as CSV (no index column)."""
+        try:
+            self.to_dataframe().to_csv(path, index=False)
+        except OSError as e:
+            raise InputError(f"cannot write {path}: {e.strerror or e}") from None
+
+    def plot(self, ax=None):
+        """Convergence plot: the best value so far against evaluations, with every told value.
+
+        Returns:
+            The matplotlib ``Axes`` (matplotlib is needed).
+        """
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            ax = plt.subplots(figsize=(6, 4))[1]
+        vals = np.array([t["value"] for t in self._trials if t["status"] == "told"], dtype=float)
+        if len(vals) == 0:
+            raise InputError("nothing has been told yet, so there is nothing to plot")
+        k = np.arange(1, len(vals) + 1)
+        best = np.maximum.accumulate(vals) if self.maximize else np.minimum.accumulate(vals)
+        ax.scatter(k, vals, s=12, color="0.6", label="told values")
+        ax.step(k, best, where="post", color="C0", label="best so far")
+        ax.set_xlabel("evaluations")
+        ax.set_ylabel("value (higher is better)" if self.maximize else "value (lower is better)")
+        ax.legend()
+        return ax
 
     # -- persistence -------------------------------------------------------------------
     def to_dict(self) -> dict:
-        cands = self.candidates.to_dict("split") if self._columns is not None else self.X.tolist()
-        if self._columns is not None:
-            cands = {"columns": [str(c) for c in cands["columns"]], "data": cands["data"],
-                     "dtypes": [str(t) for t in self.candidates.dtypes]}
-        return {"format": FILE_FORMAT, "version": FILE_VERSION, "fingerprint": self._fingerprint, "n": self.n,
-                "maximize": self.maximize, "seed": self.seed, "n_init": self.n_init,
-                "history": [[i, v] for i, v in self._told], "pending": list(self._pending),
-                "rng_state": self.rng.bit_generator.state, "candidates": cands,
-                "dataframe": self._columns is not None}
+        """The campaign as JSON-able data (the file format; see :data:`CAMPAIGN_SCHEMA`)."""
+        if self._frame:
+            data = [[_py(v) for v in row] for row in self._rows.itertuples(index=False, name=None)]
+        else:
+            data = np.asarray(self._rows, dtype=np.float64).tolist()
+        return {"format": FILE_FORMAT, "version": FILE_VERSION, "revision": self._revision or 0,
+                "fingerprint": self._fingerprint, "n": self.n, "maximize": self.maximize, "seed": self.seed,
+                "n_init": self.n_init, "trials": [dict(t) for t in self._trials], "queue": list(self._queue),
+                "rng_state": self.rng.bit_generator.state,
+                "candidates": {**self._spec, "data": data}, "settings": {"optimizer": _optimizer_settings(self.optimizer)}}
 
-    def save(self, path: str | os.PathLike) -> None:
-        """Write the campaign as JSON, atomically: a crash mid-write leaves the previous file intact."""
+    def save(self, path: str | os.PathLike, overwrite: bool = False) -> None:
+        """Write the campaign as JSON, atomically and under a lock (``<path>.lock``).
+
+        A crash mid-write leaves the previous file intact. The file's revision must be the one
+        this object loaded or last saved: a save never overwrites another process's or
+        object's newer tells.
+
+        Args:
+            path: the JSON file.
+            overwrite: replace an existing file this object did not load or save.
+
+        Raises:
+            CampaignFileError: the file was changed since this object loaded or saved it, or it
+                exists and ``overwrite`` is False; the message names the path.
+            InputError: the path cannot be written (it names the path and why).
+        """
+        from filelock import FileLock, Timeout
+
         path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        with open(tmp, "w") as fh:
-            json.dump(self.to_dict(), fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        try:
+            with FileLock(str(path) + ".lock", timeout=60):
+                current = _file_revision(path)
+                if current is not None and not overwrite and current != self._revision:
+                    seen = "never loaded it" if self._revision is None else f"loaded or saved revision {self._revision}"
+                    raise CampaignFileError(f"{path} holds revision {current}, but this campaign {seen}: saving would "
+                                            "drop someone else's tells; load it again (or pass overwrite=True)")
+                data = self.to_dict()
+                data["revision"] = (current or 0) + 1
+                fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+                try:
+                    with os.fdopen(fd, "w") as fh:
+                        json.dump(data, fh)
+                        fh.flush()
+                        os.fsync(fh.fileno())
+                    os.replace(tmp, path)
+                except BaseException:
+                    Path(tmp).unlink(missing_ok=True)
+                    raise
+                self._revision = data["revision"]
+        except Timeout:
+            raise CampaignFileError(f"{path}: could not take the lock {path}.lock within 60 s") from None
+        except OSError as e:
+            raise InputError(f"cannot save the campaign to {path}: {e.strerror or e}") from None
 
     @classmethod
     def load(cls, path: str | os.PathLike, candidates=None, optimizer=None) -> "Campaign":
@@ -302,42 +611,114 @@ class Campaign:
             path: the JSON file.
             candidates: the candidate set, checked against the file's fingerprint
                 (default: the candidates stored in the file).
-            optimizer: proposer for the loaded campaign (default ``Optimizer()``).
+            optimizer: proposer for the loaded campaign (default: rebuilt from the file's
+                settings: the same model, checked by its SHA-256, mode, batch scheme and acquisition).
 
         Raises:
-            CampaignFileError: (a ``ValueError``) not valid JSON, not a campaign file, corrupted
-                content, or a file that belongs to another candidate set.
+            CampaignFileError: (a ``ValueError``) unreadable, not a campaign file, a field that
+                breaks the schema (named), inconsistent content, or another candidate set.
         """
-        try:
-            data = json.loads(Path(path).read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-            raise CampaignFileError(f"{path} is not a readable campaign file: {e}") from None
-        if not isinstance(data, dict) or data.get("format") != FILE_FORMAT:
-            raise CampaignFileError(f"{path} is not an icee-bo campaign file (expected format {FILE_FORMAT!r})")
-        if data.get("version") != FILE_VERSION:
-            raise CampaignFileError(f"{path} has campaign file version {data.get('version')!r}; this icee-bo reads {FILE_VERSION}")
+        data = _read_campaign_file(path)
+        where = str(path)
+        c = data["candidates"]
         try:
             if candidates is None:
-                c = data["candidates"]
-                if data["dataframe"]:
-                    import pandas as pd
-
-                    candidates = pd.DataFrame(c["data"], columns=c["columns"]).astype(dict(zip(c["columns"], c["dtypes"])))
-                else:
-                    candidates = np.asarray(c, dtype=np.float64)
-            camp = cls(candidates, maximize=bool(data["maximize"]), seed=data["seed"], optimizer=optimizer,
-                       n_init=int(data["n_init"]))
-            if camp._fingerprint != data["fingerprint"]:
-                raise CampaignFileError(f"{path} belongs to another candidate set (fingerprint mismatch)")
-            told = [(int(i), float(v)) for i, v in data["history"]]
-            pending = [int(i) for i in data["pending"]]
-            for i, v in told:
-                if not 0 <= i < camp.n or not math.isfinite(v):
-                    raise CampaignFileError(f"{path} has an invalid history entry {[i, v]}")
-            if any(not 0 <= i < camp.n for i in pending) or len(set(pending)) != len(pending):
-                raise CampaignFileError(f"{path} has invalid pending indices {pending}")
-            camp._told, camp._pending = told, pending
+                candidates = _decode_candidates(c)
+            log = [col["name"] for col in c["columns"] if col["log"]]
+            if optimizer is None:
+                optimizer = _make_optimizer(data["settings"].get("optimizer", {}), where)
+            camp = cls(candidates, maximize=data["maximize"], seed=data["seed"], optimizer=optimizer,
+                       n_init=data["n_init"], log=log)
+        except (InputError, KeyError, TypeError, ValueError) as e:
+            if isinstance(e, CampaignFileError):
+                raise
+            raise CampaignFileError(f"{where}: the candidates cannot be rebuilt: {e}") from None
+        if camp.n != data["n"]:
+            raise CampaignFileError(f"{where}: field 'n' is {data['n']}, but the candidates have {camp.n} rows")
+        if camp._fingerprint != data["fingerprint"]:
+            raise CampaignFileError(f"{where} belongs to another candidate set (fingerprint mismatch)")
+        seen_pending, told = set(), set()
+        for k, t in enumerate(data["trials"]):
+            if t["index"] >= camp.n:
+                raise CampaignFileError(f"{where}: trials[{k}].index {t['index']} is not in [0, {camp.n - 1}]")
+            if (t["status"] == "told") != (t["value"] is not None) or (
+                    t["value"] is not None and not math.isfinite(t["value"])):
+                raise CampaignFileError(f"{where}: trials[{k}] has status {t['status']!r} with value {t['value']!r}")
+            if t["status"] != "told" and (t["index"] in told or t["index"] in seen_pending):
+                raise CampaignFileError(f"{where}: trials[{k}]: index {t['index']} is {t['status']} but was already "
+                                        "told or pending")
+            if t["status"] == "told" and t["index"] in seen_pending:
+                raise CampaignFileError(f"{where}: trials[{k}]: index {t['index']} is told while still pending")
+            (told if t["status"] == "told" else seen_pending).add(t["index"])
+        for i in data.get("queue", []):
+            if i >= camp.n:
+                raise CampaignFileError(f"{where}: queue index {i} is not in [0, {camp.n - 1}]")
+        camp._trials = [dict(t) for t in data["trials"]]
+        camp._queue = list(data.get("queue", []))
+        try:
             camp.rng.bit_generator.state = data["rng_state"]
-        except (KeyError, TypeError, AttributeError) as e:
-            raise CampaignFileError(f"{path} is a corrupted campaign file: missing or malformed {e}") from None
+        except (KeyError, TypeError, ValueError) as e:
+            raise CampaignFileError(f"{where}: field 'rng_state' is malformed: {e}") from None
+        camp._revision = data["revision"]
         return camp
+
+
+def _decode_candidates(c: dict):
+    if c["kind"] == "array":
+        X = np.asarray(c["data"], dtype=np.float64)
+        return X
+    import pandas as pd
+
+    names = [col["name"] for col in c["columns"]]
+    df = pd.DataFrame(c["data"], columns=names)
+    if c.get("index") is not None:
+        if len(c["index"]) != len(df):
+            raise InputError(f"index has {len(c['index'])} labels for {len(df)} rows")
+        df.index = c["index"]
+    for col in c["columns"]:
+        name, kind = col["name"], col["kind"]
+        if kind == "integer":
+            df[name] = df[name].astype(np.int64)
+        elif kind == "bool":
+            df[name] = df[name].astype(bool)
+        elif kind == "float":
+            df[name] = df[name].astype(np.float64)
+        elif kind == "categorical" and "ordered" in col:
+            df[name] = pd.Categorical(df[name], categories=col["levels"], ordered=col["ordered"])
+    return df
+
+
+def _file_revision(path: Path) -> int | None:
+    """The revision of the campaign file at ``path`` (None when there is none); a file that is
+    not a campaign refuses the save."""
+    if not path.exists():
+        return None
+    try:
+        rev = json.loads(path.read_text()).get("revision")
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError, RecursionError):
+        raise CampaignFileError(f"{path} exists and is not a readable campaign file; refusing to overwrite it") from None
+    if isinstance(rev, bool) or not isinstance(rev, int):
+        raise CampaignFileError(f"{path} exists and has no valid 'revision'; refusing to overwrite it")
+    return rev
+
+
+def _read_campaign_file(path) -> dict:
+    """Parse and validate a campaign file against :data:`CAMPAIGN_SCHEMA` (the one place)."""
+    import jsonschema
+
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as e:
+        raise CampaignFileError(f"{path} is not a readable campaign file: {type(e).__name__}: {e}"[:500]) from None
+    if not isinstance(data, dict) or data.get("format") != FILE_FORMAT:
+        raise CampaignFileError(f"{path} is not an icee-bo campaign file (expected format {FILE_FORMAT!r})")
+    if data.get("version") != FILE_VERSION or isinstance(data.get("version"), bool):
+        raise CampaignFileError(f"{path} has campaign file version {data.get('version')!r}; this icee-bo reads {FILE_VERSION}")
+    try:
+        jsonschema.validate(data, CAMPAIGN_SCHEMA)
+    except jsonschema.ValidationError as e:
+        field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e.absolute_path).lstrip(".") or "(top level)"
+        raise CampaignFileError(f"{path}: field {field}: {e.message}"[:500]) from None
+    except RecursionError:
+        raise CampaignFileError(f"{path}: nested too deeply to be a campaign file") from None
+    return data

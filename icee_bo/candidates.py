@@ -7,7 +7,7 @@ import hashlib
 import numpy as np
 from icee_bo.errors import InputError
 
-__all__ = ["as_candidate_array", "to_unit_cube", "fingerprint", "to_minimized"]
+__all__ = ["as_candidate_array", "to_unit_cube", "fingerprint", "to_minimized", "is_log_scaled"]
 
 
 def as_candidate_array(candidates, d_max: int | None = None) -> np.ndarray:
@@ -54,6 +54,21 @@ def to_unit_cube(X: np.ndarray, reference: np.ndarray | None = None) -> np.ndarr
     ok = span > 0
     out[:, ok] = (X[:, ok] / 2 - lo[ok] / 2) / span[ok]
     return out
+
+
+def is_log_scaled(values) -> bool:
+    """The one rule for "this parameter lives on a log scale".
+
+    True when the distinct values are positive, span more than a decade, and sit on a
+    log-spaced grid: their median is closer (in log terms) to the geometric than to the
+    arithmetic midpoint of their range. ``[1e-4, 1e-3, 1e-2, 1e-1]`` is log-scaled; uniform
+    draws in ``(0, 1]`` or ``[16, 32, 64, 128]`` are not.
+    """
+    v = np.unique(np.asarray(values, dtype=np.float64))
+    if len(v) < 3 or not np.isfinite(v).all() or v[0] <= 0 or v[-1] / v[0] <= 10:
+        return False
+    med, geo, ari = np.median(v), np.sqrt(v[0] * v[-1]), (v[0] + v[-1]) / 2
+    return bool(abs(np.log(med / geo)) < abs(np.log(med / ari)))
 
 
 def to_minimized(values, maximize: bool):

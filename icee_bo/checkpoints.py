@@ -21,7 +21,8 @@ from safetensors.torch import load_file, save_file
 from icee_bo.errors import CheckpointError
 from icee_bo.model import ICEEModel, ModelConfig
 
-__all__ = ["FORMAT_VERSION", "CheckpointError", "save_model", "load_model", "read_config", "default_model_path"]
+__all__ = ["FORMAT_VERSION", "CheckpointError", "save_model", "load_model", "read_config", "default_model_path",
+           "model_digest"]
 
 FORMAT_VERSION = 2  # 2: config.json carries the weights' SHA-256
 # sizes a config may ask for before anything is allocated (the shipped model is far below them)
@@ -61,6 +62,17 @@ def save_model(folder: str | os.PathLike, model: ICEEModel, extra: dict[str, Any
            "weights_sha256": _sha256(folder / WEIGHTS), "extra": extra or {}}
     _atomic_write(folder / CONFIG, lambda p: p.write_text(json.dumps(cfg, indent=2)))
     return folder
+
+
+def model_digest(model: ICEEModel) -> str:
+    """SHA-256 of a model's weights as safetensors bytes: its identity in campaign files and benchmark keys.
+
+    For the default model and any checkpoint saved by :func:`save_model` this equals the
+    ``weights_sha256`` of its ``config.json``.
+    """
+    from safetensors.torch import save
+
+    return hashlib.sha256(save({k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()})).hexdigest()
 
 
 def _sha256(path: Path) -> str:

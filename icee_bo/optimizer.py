@@ -170,7 +170,7 @@ def run_minimize(
         raise InputError(f"target must be a finite number, got {target!r}")
     if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or not 1 <= n_init <= budget:
         raise InputError(f"n_init must be an integer in [1, budget={budget}], got {n_init!r}")
-    camp = Campaign(X, maximize=maximize, seed=seed, optimizer=proposer, n_init=n_init)
+    camp = Campaign(X, maximize=maximize, seed=seed, optimizer=proposer, n_init=n_init, log=None)
     if initial_indices is not None:
         camp.enqueue(_check_initial(initial_indices, N, budget))
     index: list[int] = []
@@ -320,6 +320,8 @@ class Optimizer(MinimizeMixin):
             raise InputError(f"batch must be one of {BATCH_SCHEMES}, got {batch!r}")
         if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
             raise InputError(f"chunk must be a positive integer, got {chunk!r}")
+        # where the weights came from (None for a model object): saved in campaign files
+        self.model_path = None if isinstance(model, ICEEModel) else str(model) if model is not None else None
         self.model = model if isinstance(model, ICEEModel) else load_model(model, device=device)
         self.model = self.model.to(device).eval()
         acquisition = self.model.cfg.acquisition if acquisition is None else acquisition
@@ -335,7 +337,7 @@ class Optimizer(MinimizeMixin):
     @classmethod
     def from_checkpoint(cls, folder: str, **kwargs) -> "Optimizer":
         """An optimiser with the model saved in ``folder`` (e.g. ``runs/my_model`` or ``runs/my_model/best``)."""
-        return cls(model=load_model(folder, device=kwargs.get("device", "cpu")), **kwargs)
+        return cls(model=str(folder), **kwargs)
 
     def prepare(self, X: np.ndarray) -> CandidateScorer:
         """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube. Returns the campaign's state."""

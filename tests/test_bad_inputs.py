@@ -92,7 +92,7 @@ CASES = {
     "ask-too-many": (lambda m, t: Campaign(X, optimizer=RandomSearch()).ask(65), InputError),
     "ask-nonpositive": (lambda m, t: Campaign(X, optimizer=RandomSearch()).ask(0), InputError),
     "campaign-file-foreign": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("format", "x")), CampaignFileError),
-    "campaign-file-bad-history": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("history", [[99, 1.0]])),
+    "campaign-file-bad-history": (lambda m, t: _campaign_file(t, lambda d: d["trials"][0].__setitem__("index", 99)),
                                   CampaignFileError),
     "campaign-file-other-candidates": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("fingerprint", "0")),
                                        CampaignFileError),

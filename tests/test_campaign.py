@@ -1,4 +1,5 @@
 import json
+import uuid
 
 import numpy as np
 import pandas as pd
@@ -88,9 +89,9 @@ def test_save_load_round_trip_and_refusals(opt, X, tmp_path):
     with pytest.raises(ValueError, match="not an icee-bo campaign"):
         Campaign.load(tmp_path / "foreign.json", optimizer=opt)
     d = json.loads(p.read_text())
-    del d["history"]
+    del d["trials"]
     (tmp_path / "trunc.json").write_text(json.dumps(d))
-    with pytest.raises(ValueError, match="corrupted"):
+    with pytest.raises(ValueError, match="trials"):
         Campaign.load(tmp_path / "trunc.json", optimizer=opt)
 
 
@@ -140,6 +141,7 @@ def test_dataframe_candidates(opt, tmp_path):
 def test_random_interleavings_keep_invariants(tiny_model, tmp_path, ops, maximize):
     X = np.random.default_rng(2).random((30, 2))
     opt = Optimizer(model=tiny_model)
+    path = tmp_path / f"h-{uuid.uuid4().hex}.json"  # tmp_path is shared by hypothesis examples
     camp = Campaign(X, seed=0, optimizer=opt, maximize=maximize)
     tells = []
     for op, k, v in ops:
@@ -158,8 +160,8 @@ def test_random_interleavings_keep_invariants(tiny_model, tmp_path, ops, maximiz
             camp.tell(i, v)
             tells.append((i, v))
         elif op == "save":
-            camp.save(tmp_path / "h.json")
-            camp = Campaign.load(tmp_path / "h.json", optimizer=opt)
+            camp.save(path)
+            camp = Campaign.load(path, optimizer=opt)
     assert [(h["index"], h["value"]) for h in camp.history] == tells
     if tells:
         means = {}

@@ -33,7 +33,7 @@ def batch_study(specs: list[dict], qs=(1, 4, 16), schemes=("fantasy", "sample"),
             for q in qs:
                 for scheme in schemes if q > 1 else schemes[:1]:
                     opt = Optimizer(model=base.model, mode=mode, batch=scheme)
-                    camp = Campaign(task.X, seed=seed, optimizer=opt)
+                    camp = Campaign(task.X, seed=seed, optimizer=opt, log=None)
                     camp.tell(first[0], float(task.values[first[0]]))
                     rounds = []
                     while len(camp.history) < evaluations:

@@ -5,7 +5,7 @@ are read with an unpickler that refuses every global (class or function), so loa
 them can build only plain data, never run code.
 
 Every configuration becomes a candidate row: each hyperparameter is encoded by its
-value (log-scaled when its positive values span more than a decade, 0/1/... for
+value (log-scaled by :func:`icee_bo.candidates.is_log_scaled`, 0/1/... for
 categorical choices); the optimiser then scales rows to the unit cube. The objective is
 a table look-up: the mean over the table's seeds, or one random seed per evaluation in
 the noisy variant.
@@ -20,6 +20,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from icee_bo.candidates import is_log_scaled
 from icee_bo.errors import InputError
 
 __all__ = ["HPOTable", "load_table", "BENCHMARKS", "dataset_names"]
@@ -82,9 +83,7 @@ class HPOTable:
 def _encode(choices: list) -> np.ndarray:
     if all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in choices):
         v = np.asarray(choices, dtype=np.float64)
-        if v.min() > 0 and v.max() / v.min() > 10:
-            return np.log(v)
-        return v
+        return np.log(v) if is_log_scaled(v) else v
     return np.arange(len(choices), dtype=np.float64)  # categorical: choice index
 
 
