@@ -152,6 +152,7 @@ def run_minimize(
     time_limit: float | None = None,
     maximize: bool = False,
     by_index: bool = False,
+    progress: bool = False,
 ) -> OptimizationResult:
     """Optimise ``f`` over the candidate rows with ``proposer``: ask, evaluate, tell.
 
@@ -182,54 +183,66 @@ def run_minimize(
         return OptimizationResult(indices=idx, x=X[idx], y=np.array(ys, dtype=np.float64),
                                   step_times=np.array(times), stopped=stopped, maximize=bool(maximize))
 
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=budget, desc=getattr(proposer, "name", "minimize"), dynamic_ncols=True)
     t_start = time.perf_counter()
     stopped = "budget"
-    while len(index) < budget:
-        k = len(index)
-        t0 = time.perf_counter()
-        try:
-            a, proposed = camp._ask_one()
-        except (DecisionError, KeyboardInterrupt) as e:
-            res = result("error" if isinstance(e, DecisionError) else "interrupted")
-            if isinstance(e, KeyboardInterrupt):
-                raise OptimizationInterrupted(f"interrupted while deciding evaluation {k + 1}; the {k} "
-                                              "evaluations made are in .result", res) from e
-            e.result = res
-            raise
-        dt = time.perf_counter() - t0 if proposed else 0.0
-        try:
-            value = float(f(a if by_index else X[a].copy()))
-        except KeyboardInterrupt as e:
-            raise OptimizationInterrupted(f"interrupted in f at candidate {a} (evaluation {k + 1}); the {k} "
-                                          "earlier evaluations are in .result", result("interrupted")) from e
-        except Exception as e:
-            raise EvaluationError(f"f raised {type(e).__name__} at candidate {a} (evaluation {k + 1}): {e}; "
-                                  f"the {k} earlier evaluations are in .result", result("error")) from e
-        if not math.isfinite(value):
-            raise EvaluationError(f"f returned {value} at candidate {a} (evaluation {k + 1}); "
-                                  f"the {k} earlier evaluations are in .result", result("error"))
-        camp.tell(a, value)
-        index.append(a)
-        ys.append(value)
-        times.append(dt)
-        if target is not None and to_minimized(value, maximize) <= to_minimized(float(target), maximize):
-            stopped = "target"
-            break
-        if callback is not None:
+    try:
+        while len(index) < budget:
+            k = len(index)
+            t0 = time.perf_counter()
             try:
-                stop = callback(result("callback"))
+                a, proposed = camp._ask_one()
+            except (DecisionError, KeyboardInterrupt) as e:
+                res = result("error" if isinstance(e, DecisionError) else "interrupted")
+                if isinstance(e, KeyboardInterrupt):
+                    raise OptimizationInterrupted(f"interrupted while deciding evaluation {k + 1}; the {k} "
+                                                  "evaluations made are in .result", res) from e
+                e.result = res
+                raise
+            dt = time.perf_counter() - t0 if proposed else 0.0
+            try:
+                value = float(f(a if by_index else X[a].copy()))
             except KeyboardInterrupt as e:
-                raise OptimizationInterrupted("interrupted in the callback; every evaluation made is in .result",
-                                              result("interrupted")) from e
+                raise OptimizationInterrupted(f"interrupted in f at candidate {a} (evaluation {k + 1}); the {k} "
+                                              "earlier evaluations are in .result", result("interrupted")) from e
             except Exception as e:
-                raise CallbackError(f"the callback raised {type(e).__name__} after evaluation {k + 1}: {e}; "
-                                    "every evaluation made is in .result", result("error")) from e
-            if stop:
-                stopped = "callback"
+                raise EvaluationError(f"f raised {type(e).__name__} at candidate {a} (evaluation {k + 1}): {e}; "
+                                      f"the {k} earlier evaluations are in .result", result("error")) from e
+            if not math.isfinite(value):
+                raise EvaluationError(f"f returned {value} at candidate {a} (evaluation {k + 1}); "
+                                      f"the {k} earlier evaluations are in .result", result("error"))
+            camp.tell(a, value)
+            index.append(a)
+            ys.append(value)
+            times.append(dt)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(best=f"{camp.best.value:.6g}")
+            if target is not None and to_minimized(value, maximize) <= to_minimized(float(target), maximize):
+                stopped = "target"
                 break
-        if time_limit is not None and time.perf_counter() - t_start > time_limit:
-            stopped = "time_limit"
-            break
+            if callback is not None:
+                try:
+                    stop = callback(result("callback"))
+                except KeyboardInterrupt as e:
+                    raise OptimizationInterrupted("interrupted in the callback; every evaluation made is in .result",
+                                                  result("interrupted")) from e
+                except Exception as e:
+                    raise CallbackError(f"the callback raised {type(e).__name__} after evaluation {k + 1}: {e}; "
+                                        "every evaluation made is in .result", result("error")) from e
+                if stop:
+                    stopped = "callback"
+                    break
+            if time_limit is not None and time.perf_counter() - t_start > time_limit:
+                stopped = "time_limit"
+                break
+    finally:
+        if bar is not None:
+            bar.close()
     return result(stopped)
 
 
@@ -238,7 +251,7 @@ class MinimizeMixin:
 
     def minimize(self, f, candidates, budget: int, seed: int | None = None, initial_indices=None, n_init: int = 1,
                  callback=None, target: float | None = None, time_limit: float | None = None,
-                 by_index: bool = False) -> OptimizationResult:
+                 by_index: bool = False, progress: bool = False) -> OptimizationResult:
         """Minimise ``f`` over a discrete candidate set.
 
         Args:
@@ -253,6 +266,7 @@ class MinimizeMixin:
             target: stop as soon as a value at least this good is found.
             time_limit: stop after this many seconds of wall-clock.
             by_index: call ``f`` with the candidate's index instead of its row.
+            progress: show a tqdm progress bar with the best value so far.
 
         Returns:
             :class:`OptimizationResult`.
@@ -273,15 +287,17 @@ class MinimizeMixin:
             20
         """
         return run_minimize(self, f, candidates, budget, seed=seed, initial_indices=initial_indices, n_init=n_init,
-                            callback=callback, target=target, time_limit=time_limit, by_index=by_index)
+                            callback=callback, target=target, time_limit=time_limit, by_index=by_index,
+                            progress=progress)
 
     def maximize(self, f, candidates, budget: int, seed: int | None = None, initial_indices=None, n_init: int = 1,
                  callback=None, target: float | None = None, time_limit: float | None = None,
-                 by_index: bool = False) -> OptimizationResult:
+                 by_index: bool = False, progress: bool = False) -> OptimizationResult:
         """Maximise ``f``; as :meth:`minimize`, with ``target``, the callback's result, the
         result and ``EvaluationError.result`` all in ``f``'s own sign (stop once ``y >= target``)."""
         return run_minimize(self, f, candidates, budget, seed=seed, initial_indices=initial_indices, n_init=n_init,
-                            callback=callback, target=target, time_limit=time_limit, maximize=True, by_index=by_index)
+                            callback=callback, target=target, time_limit=time_limit, maximize=True, by_index=by_index,
+                            progress=progress)
 
 
 class Optimizer(MinimizeMixin):

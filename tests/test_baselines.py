@@ -34,3 +34,32 @@ def test_gp_baselines_run_and_improve_on_random():
         assert r.best_y <= np.quantile(vals, 0.02)
     r = RandomSearch().minimize(f, X, budget=12, seed=0, initial_indices=[0])
     assert r.indices[0] == 0
+
+
+def test_botorch_adapter_supports_q_greater_than_one_with_x_pending(tiny_model):
+    rng = np.random.default_rng(0)
+    X = rng.random((120, 2)) * 4 - 2
+    index, y = np.array([3, 50]), np.array([0.4, -0.1])
+    acq = ICEEAcquisition(Optimizer(model=tiny_model, mode="greedy", batch="fantasy"), X, index, y)
+    free = np.setdiff1d(np.arange(120), index)
+    x, _ = optimize_acqf_discrete(acq, q=4, choices=torch.as_tensor(X[free]))
+    picked = [int(np.argmin(((X - r.numpy()) ** 2).sum(1))) for r in x]
+    # BoTorch's sequential greedy with X_pending = the fantasy batch of the same optimiser
+    opt = Optimizer(model=tiny_model, mode="greedy", batch="fantasy")
+    excluded = np.zeros(120, dtype=bool)
+    excluded[index] = True
+    state = opt.prepare(to_unit_cube(X))
+    assert sorted(picked) == sorted(opt.propose(state, index, y, excluded, 4, np.random.default_rng(0)).tolist())
+
+
+def test_gp_baselines_ask_batches_in_a_campaign():
+    from icee_bo import Campaign
+    from icee_bo.baselines import GPEI, GPUCB
+
+    X = np.random.default_rng(0).random((150, 2))
+    for M in (GPEI, GPUCB, GPThompson):
+        camp = Campaign(X, seed=0, optimizer=M())
+        first = camp.ask(2)
+        camp.tell(first[0], 1.0)  # first[1] stays pending
+        batch = camp.ask(4)
+        assert len(set(batch)) == 4 and not set(batch) & set(first)

@@ -12,6 +12,7 @@ acquisition values that are not finite raise :class:`~icee_bo.errors.DecisionErr
 
 from __future__ import annotations
 
+import math
 import warnings
 
 import numpy as np
@@ -71,22 +72,48 @@ class _GPProposer(MinimizeMixin):
         return torch.as_tensor(X, dtype=torch.float64)
 
     def acquisition(self, model: SingleTaskGP, z: torch.Tensor):
+        """The analytic acquisition of one point (``q = 1``, nothing pending)."""
+        raise NotImplementedError
+
+    def batch_acquisition(self, model: SingleTaskGP, z: torch.Tensor, X_train: torch.Tensor, X_pending):
+        """BoTorch's Monte-Carlo acquisition for ``q > 1`` or pending points (``X_pending``)."""
         raise NotImplementedError
 
     def _free(self, excluded) -> np.ndarray:
         return np.nonzero(~np.asarray(excluded))[0]
 
     def propose(self, state, index, y, excluded, q, rng):
-        if q != 1:
-            raise InputError(f"{self.name} proposes one point at a time, got {q=}")
-        model = fit_gp(state[np.asarray(index)], y)
-        acq = self.acquisition(model, _standardized(y))
+        """One point: the analytic acquisition maximised over the free candidates. Several points,
+        or any pending ones: BoTorch's sequential greedy ``optimize_acqf_discrete`` on the MC
+        acquisition with the pending points as ``X_pending``."""
+        index = np.asarray(index)
+        model = fit_gp(state[index], y)
         free = self._free(excluded)
+        pending = np.setdiff1d(np.nonzero(np.asarray(excluded))[0], index)
+        if q > 1 or len(pending):
+            return self._propose_batch(model, state, index, y, free, pending, q, rng)
+        acq = self.acquisition(model, _standardized(y))
         vals = []
         with torch.no_grad():
             for s in range(0, len(free), self.chunk):
                 vals.append(acq(state[free[s:s + self.chunk]].unsqueeze(-2)))
         return free[[_argmax_finite(torch.cat(vals), self.name)]]
+
+
+    def _propose_batch(self, model, state, index, y, free, pending, q, rng) -> np.ndarray:
+        from botorch.optim import optimize_acqf_discrete
+
+        X_pending = state[pending] if len(pending) else None
+        with torch.random.fork_rng(devices=[]), warnings.catch_warnings():
+            warnings.simplefilter("ignore", InputDataWarning)
+            torch.manual_seed(int(rng.integers(2**31)))  # the MC samples follow the campaign's stream
+            acq = self.batch_acquisition(model, _standardized(y), state[index], X_pending)
+            x, vals = optimize_acqf_discrete(acq, q=q, choices=state[free], unique=True)
+        if not bool(torch.isfinite(vals).all()):
+            raise DecisionError(f"{self.name}: batch acquisition values {vals.tolist()} are not finite; nothing was chosen")
+        # the chosen rows are rows of state[free]: map them back to candidate indices
+        d2 = torch.cdist(x, state[free])  # (q, F)
+        return free[d2.argmin(1).numpy()]
 
 
 def _argmax_finite(vals: torch.Tensor, name: str) -> int:
@@ -113,6 +140,11 @@ class GPEI(_GPProposer):
     def acquisition(self, model, z):
         return LogExpectedImprovement(model, best_f=float(-z.min()))
 
+    def batch_acquisition(self, model, z, X_train, X_pending):
+        from botorch.acquisition.logei import qLogNoisyExpectedImprovement
+
+        return qLogNoisyExpectedImprovement(model, X_baseline=X_train, X_pending=X_pending, prune_baseline=False)
+
 
 class GPPI(_GPProposer):
     """GP with LogProbabilityOfImprovement at the best observed value."""
@@ -121,6 +153,11 @@ class GPPI(_GPProposer):
 
     def acquisition(self, model, z):
         return LogProbabilityOfImprovement(model, best_f=float(-z.min()))
+
+    def batch_acquisition(self, model, z, X_train, X_pending):
+        from botorch.acquisition.monte_carlo import qProbabilityOfImprovement
+
+        return qProbabilityOfImprovement(model, best_f=float(-z.min()), X_pending=X_pending)
 
 
 class GPUCB(_GPProposer):
@@ -134,6 +171,11 @@ class GPUCB(_GPProposer):
     def acquisition(self, model, z):
         return UpperConfidenceBound(model, beta=self.beta)
 
+    def batch_acquisition(self, model, z, X_train, X_pending):
+        from botorch.acquisition.monte_carlo import qUpperConfidenceBound
+
+        return qUpperConfidenceBound(model, beta=self.beta, X_pending=X_pending)
+
 
 class GPThompson(_GPProposer):
     """GP Thompson sampling: one exact joint posterior draw over the unevaluated candidates,
@@ -145,8 +187,7 @@ class GPThompson(_GPProposer):
         self.max_joint = max_joint
 
     def propose(self, state, index, y, excluded, q, rng):
-        if q != 1:
-            raise InputError(f"{self.name} proposes one point at a time, got {q=}")
+        """``q`` joint posterior draws; each gives its argmax among the points not yet chosen."""
         model = fit_gp(state[np.asarray(index)], y)
         free = self._free(excluded)
         if len(free) > self.max_joint:
@@ -155,5 +196,10 @@ class GPThompson(_GPProposer):
         with torch.no_grad(), torch.random.fork_rng(devices=[]), warnings.catch_warnings():
             warnings.simplefilter("ignore")
             torch.manual_seed(seed)
-            draw = model.posterior(state[free]).rsample().view(-1)
-        return free[[_argmax_finite(draw, self.name)]]
+            draws = model.posterior(state[free]).rsample(torch.Size([q])).view(q, -1)
+        chosen: list[int] = []
+        for draw in draws:
+            draw = draw.clone()
+            draw[chosen] = -math.inf
+            chosen.append(_argmax_finite(draw, self.name))
+        return free[chosen]
