@@ -3,10 +3,39 @@
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+from pathlib import Path
+
+from icee_bo.errors import IceeBoError, InputError
 from icee_bo.errors import InputError
 
 __all__ = ["main"]
+
+
+def _positive(args: argparse.Namespace, *names: str) -> None:
+    for name in names:
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            raise InputError(f"--{name.replace('_', '-')} must be at least 1, got {v}")
+
+
+def _distinct(args: argparse.Namespace, *names: str) -> None:
+    for name in names:
+        v = getattr(args, name)
+        if v is not None and len(set(v)) != len(v):
+            raise InputError(f"--{name} lists a value twice: {v}")
+
+
+def _writable_dir(folder: str) -> None:
+    """Create ``folder`` (or check it) before any work, so a bad path fails in one line at once."""
+    p = Path(folder)
+    if p.exists() and not p.is_dir():
+        raise InputError(f"{folder} exists and is not a directory")
+    p.mkdir(parents=True, exist_ok=True)
+    if not os.access(p, os.W_OK):
+        raise InputError(f"{folder} is not writable")
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -58,9 +87,14 @@ def _bench(args: argparse.Namespace) -> int:
 
     from icee_bo.benchmarks import build_tasks, plot_regret, run_all, summarize, summary_markdown
 
+    _positive(args, "budget", "tasks", "n", "jobs")
+    _distinct(args, "seeds", "methods", "dims")
     specs = build_tasks(args.suite, dims=args.dims, n=args.n, count=args.tasks, variant=args.variant,
                         functions=args.functions, design=args.design, datasets=args.datasets, noisy=args.noisy,
                         standard_dims_only=args.standard_dims_only)
+    if args.suite in ("gp-prior", "synthetic") and args.budget > args.n:
+        raise InputError(f"--budget {args.budget} exceeds --n {args.n} candidates")
+    _writable_dir(args.out)
     records = run_all(specs, args.methods, args.seeds, args.budget, args.out, jobs=args.jobs, model=args.model,
                       progress=not args.no_progress, retry_failed=args.retry_failed)
     out = Path(args.out)
@@ -95,10 +129,20 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _scale(args: argparse.Namespace) -> int:
     import json
-    from pathlib import Path
 
     from icee_bo.benchmarks import growth_exponent, make_method, time_decisions
 
+    _positive(args, "repeats", "n", "t", "d")
+    _distinct(args, "methods")
+    for name in ("ns", "ts"):
+        if any(v < 1 for v in getattr(args, name)):
+            raise InputError(f"--{name} must be positive integers, got {getattr(args, name)}")
+    if args.t >= min(args.ns + [args.n]):
+        raise InputError(f"--t {args.t} must be below every candidate count (--n, --ns)")
+    if args.out:
+        _writable_dir(str(Path(args.out).parent) or ".")
+        if Path(args.out).is_dir():
+            raise InputError(f"--out {args.out} is a directory; give a file name for the JSON")
     methods = {m: make_method(m, args.model) for m in args.methods}
     rows = []
     print(f"{'method':<12} {'N':>7} {'t':>5} {'median s/decision':>18}")
@@ -138,9 +182,14 @@ def _scale(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="icee-bo", description="In-context exploration-exploitation for Bayesian optimisation.")
+    from icee_bo import __version__
+
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    p = argparse.ArgumentParser(prog="icee-bo", description="In-context exploration-exploitation for Bayesian optimisation.",
+                                formatter_class=fmt)
+    p.add_argument("--version", action="version", version=f"icee-bo {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
-    t = sub.add_parser("train", help="train a model from a TOML config")
+    t = sub.add_parser("train", help="train a model from a TOML config", formatter_class=fmt)
     t.add_argument("--config", required=True, help="TOML file of TrainConfig fields")
     t.add_argument("--out", required=True, help="output folder (checkpoints, metrics)")
     t.add_argument("--resume", action="store_true", help="continue from the checkpoint in --out")
@@ -154,7 +203,7 @@ def build_parser() -> argparse.ArgumentParser:
     from icee_bo.benchmarks.runner import METHODS
     from icee_bo.benchmarks.suites import GP_VARIANTS, SUITES
 
-    b = sub.add_parser("bench", help="benchmark methods on a suite under one protocol")
+    b = sub.add_parser("bench", help="benchmark methods on a suite under one protocol", formatter_class=fmt)
     b.add_argument("--suite", required=True, help=f"one of {list(SUITES)}")
     b.add_argument("--methods", nargs="+", default=["icee-greedy", "gp-ei", "random"], help=f"from {list(METHODS)}")
     b.add_argument("--budget", type=int, default=50)
@@ -175,7 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--no-progress", action="store_true")
     b.set_defaults(func=_bench)
 
-    sc = sub.add_parser("scale", help="decision time against the number of candidates and the history length")
+    sc = sub.add_parser("scale", help="decision time against the number of candidates and the history length",
+                        formatter_class=fmt)
     sc.add_argument("--methods", nargs="+", default=["icee-greedy", "gp-ei"])
     sc.add_argument("--ns", type=int, nargs="+", default=[100, 1000, 10000, 100000], help="candidate counts (at --t)")
     sc.add_argument("--ts", type=int, nargs="+", default=[10, 25, 50, 100, 200], help="history lengths (at --n)")
@@ -188,17 +238,33 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--out", default=None, help="write the measurements as JSON here")
     sc.set_defaults(func=_scale)
 
-    d = sub.add_parser("demo", help="ICEE against GP-EI and random search on one 2-D problem")
+    d = sub.add_parser("demo", help="ICEE against GP-EI and random search on one 2-D problem", formatter_class=fmt)
     d.add_argument("--budget", type=int, default=30)
     d.set_defaults(func=_demo)
     return p
 
 
+def _sigterm(*_):
+    raise KeyboardInterrupt  # so that workers and checkpoints are cleaned up as on Ctrl-C
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit code (0 ok, 1 some benchmark runs failed, 2 error, 130 interrupted)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _sigterm) if args.command != "train" else None
     try:
         return args.func(args)
-    except (ValueError, FileNotFoundError) as e:
+    except (IceeBoError, ValueError) as e:
         print(f"icee-bo: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        where = f" {e.filename}" if getattr(e, "filename", None) else ""
+        print(f"icee-bo: error:{where}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("icee-bo: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)

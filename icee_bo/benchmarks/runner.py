@@ -81,13 +81,29 @@ def regret_curves(values: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, n
     return norm, frac
 
 
-def run_key(spec: dict, method: str, seed: int, budget: int) -> str:
-    return json.dumps({"spec": spec, "method": method, "seed": seed, "budget": budget}, sort_keys=True)
+def run_key(spec: dict, method: str, seed: int, budget: int, model_id: str | None = None) -> str:
+    """The identity of one run; ICEE runs include their model's weights digest, so a rerun with
+    another ``--model`` is not mistaken for a finished one."""
+    key = {"spec": spec, "method": method, "seed": seed, "budget": budget}
+    if method.startswith("icee") and model_id is not None:
+        key["model"] = model_id
+    return json.dumps(key, sort_keys=True)
 
 
-def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None = None, n_init: int = 1) -> dict:
+def model_identity(model: str | None) -> str:
+    """The SHA-256 of an ICEE checkpoint's weights (``config.json``'s ``weights_sha256``)."""
+    from icee_bo.checkpoints import default_model_path, read_config
+
+    return read_config(model or default_model_path())["weights_sha256"]
+
+
+def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None = None, n_init: int = 1,
+            model_id: str | None = None) -> dict:
     """One run; never raises (failures are recorded)."""
-    rec = {"key": run_key(spec, method, seed, budget), "spec": spec, "method": method, "seed": seed, "budget": budget}
+    rec = {"key": run_key(spec, method, seed, budget, model_id), "spec": spec, "method": method, "seed": seed,
+           "budget": budget}
+    if method.startswith("icee") and model_id is not None:
+        rec["model"] = model_id
     try:
         task = make_task(spec)
         rec.update(suite=task.suite, task=task.name, n=int(task.X.shape[0]), d=int(task.X.shape[1]))
@@ -155,6 +171,7 @@ def run_all(specs: list[dict], methods: list[str], seeds: list[int], budget: int
             make_method(m, model)  # a bad checkpoint or an acquisition it lacks fails here, before any run
         if m.startswith("oracle") and any(s["kind"] != "gp" for s in specs):
             raise InputError(f"{m} runs on the gp-prior suite only (it needs the true GP hyperparameters)")
+    mid = model_identity(model) if any(m.startswith("icee") for m in methods) else None
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     done = {r["key"]: r for r in read_records(out) if r.get("status") == "ok" or not retry_failed}
@@ -163,8 +180,8 @@ def run_all(specs: list[dict], methods: list[str], seeds: list[int], budget: int
         for seed in seeds:
             s = {**spec, "k": seed} if spec["kind"] == "synthetic" else spec
             for m in methods:
-                if run_key(s, m, seed, budget) not in done:
-                    todo.append((s, m, seed, budget, model))
+                if run_key(s, m, seed, budget, mid) not in done:
+                    todo.append((s, m, seed, budget, model, 1, mid))
     bar = None
     if progress:
         from tqdm import tqdm
@@ -187,11 +204,22 @@ def run_all(specs: list[dict], methods: list[str], seeds: list[int], budget: int
             for args in todo:
                 write(run_one(*args))
         else:
-            with ProcessPoolExecutor(jobs, initializer=_worker_init, initargs=(1,)) as ex:
+            ex = ProcessPoolExecutor(jobs, initializer=_worker_init, initargs=(1,))
+            try:
                 for fut in as_completed([ex.submit(_run_star, a) for a in todo]):
                     write(fut.result())
+            except BaseException:
+                # Ctrl-C, SIGTERM (the CLI turns it into KeyboardInterrupt) or an error: leave no workers behind
+                procs = list((ex._processes or {}).values())
+                ex.shutdown(wait=False, cancel_futures=True)
+                for pr in procs:
+                    pr.terminate()
+                for pr in procs:
+                    pr.join(5)
+                raise
+            ex.shutdown()
     if bar is not None:
         bar.close()
-    wanted = {run_key({**s, "k": sd} if s["kind"] == "synthetic" else s, m, sd, budget)
+    wanted = {run_key({**s, "k": sd} if s["kind"] == "synthetic" else s, m, sd, budget, mid)
               for s in specs for sd in seeds for m in methods}
     return [r for k, r in done.items() if k in wanted]
