@@ -471,11 +471,7 @@ class Campaign:
         Raises:
             InputError: the candidate is not pending.
         """
-        p = self._position(index, by)
-        trial = self._pending_trial(p)
-        if trial is None:
-            raise InputError(f"candidate {p} is not pending (pending: {self.pending[:10]}), so it cannot fail")
-        self._trials.remove(trial)
+        trial = self._take_pending(index, by, "fail")
         trial.update(status="failed", told_at=time.time())
         self._trials.append(trial)
 
@@ -485,11 +481,16 @@ class Campaign:
         Raises:
             InputError: the candidate is not pending.
         """
+        self._take_pending(index, by, "be released")
+
+    def _take_pending(self, index, by: str, what: str) -> dict:
+        """Remove and return the pending trial of a candidate (an error if it is not pending)."""
         p = self._position(index, by)
         trial = self._pending_trial(p)
         if trial is None:
-            raise InputError(f"candidate {p} is not pending (pending: {self.pending[:10]}), so it cannot be released")
+            raise InputError(f"candidate {p} is not pending (pending: {self.pending[:10]}), so it cannot {what}")
         self._trials.remove(trial)
+        return trial
 
     # -- inspection ----------------------------------------------------------------------
     def to_dataframe(self):
