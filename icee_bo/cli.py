@@ -99,7 +99,10 @@ def _bench(args: argparse.Namespace) -> int:
                       progress=not args.no_progress, retry_failed=args.retry_failed)
     out = Path(args.out)
     summary = summarize(records)
-    title = f"{args.suite}: {len(specs)} task(s), seeds {args.seeds}, budget {args.budget}"
+    where = {"gp-prior": f" d={','.join(map(str, args.dims))}, N={args.n}, variant {args.variant}",
+             "synthetic": f" N={args.n}, {args.design} candidates" + (", standard dims" if args.standard_dims_only else ""),
+             }.get(args.suite, " (noisy: one seed per evaluation)" if args.noisy else "")
+    title = f"{args.suite}{where}: {len(specs)} task(s), seeds {args.seeds}, budget {args.budget}"
     md = summary_markdown(summary, title)
     (out / "summary.md").write_text(md)
     (out / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -265,7 +265,7 @@ def train(
         if val < best_val:
             best_val = val
             save_model(out / "best", model, {**extra, "step": done, "val_auc": val})
-        return {**(record or {"step": done}), "val_auc": val, **{f"val_auc_{a}": v for a, v in aucs.items()}}
+        return {**record, "val_auc": val, **{f"val_auc_{a}": v for a, v in aucs.items()}}
 
     interrupted = False
     try:
@@ -300,7 +300,7 @@ def train(
                 record = {"step": done, "loss": loss_val, "lr": sched.get_last_lr()[0], "seq_per_s": seqs / el,
                           "data_share": data_time / el, "elapsed_s": time.time() - t0}
             if rank == 0 and (done % cfg.val_every == 0 or done == cfg.steps):
-                record = validate(done, record)
+                record = validate(done, record or {"step": done, "loss": loss_val})
             if rank == 0 and record is not None:
                 metrics.write(json.dumps(record) + "\n")
                 metrics.flush()
@@ -324,7 +324,7 @@ def train(
         interrupted = True  # the step in flight is dropped; everything before it is kept below
     try:
         if rank == 0 and step > start and last_val_step != step and (interrupted or step < cfg.steps):
-            rec = validate(step, None)  # an interrupted or time-limited run still leaves best/
+            rec = validate(step, {"step": step})  # an interrupted or time-limited run still leaves best/
             metrics.write(json.dumps(rec) + "\n")
         checkpoint(step)
     finally:

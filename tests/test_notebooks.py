@@ -1,5 +1,6 @@
 """Every notebook runs top to bottom in smoke mode (tiny sizes), so none can rot."""
 
+import re
 from pathlib import Path
 
 import nbformat
@@ -17,7 +18,18 @@ def test_notebook_runs_in_smoke_mode(path, monkeypatch, tmp_path):
     for cell in nb.cells:
         if cell.cell_type == "code":
             assert not cell.outputs, f"{path.name}: outputs must be cleared in git"
+    # a last cell that fails on any figure with an empty axis (nothing drawn in it)
+    nb.cells.append(nbformat.v4.new_code_cell(
+        "import matplotlib.pyplot as _plt\n"
+        "for _n in _plt.get_fignums():\n"
+        "    for _ax in _plt.figure(_n).axes:\n"
+        "        assert _ax.lines or _ax.collections or _ax.images or _ax.patches, f'empty axis in figure {_n}'\n"))
     NotebookClient(nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}).execute()
+    for cell in nb.cells:  # no notebook may report a failure and still pass
+        for out in cell.get("outputs", []):
+            text = out.get("text", "") + "".join(str(v) for v in out.get("data", {}).values() if isinstance(v, str))
+            bad = re.search(r"failed(?!=0)|traceback", text, re.I)  # "failed=0" in a repr is fine
+            assert not bad, f"{path.name}: {text[:300]}"
 
 
 def test_notebooks_use_only_the_public_api():

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from icee_bo.errors import InputError
+
 __all__ = ["summarize", "summary_markdown", "plot_regret", "BUDGETS"]
 
 BUDGETS = (10, 25, 50, 100)
@@ -78,37 +80,67 @@ def summary_markdown(summary: dict, title: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_regret(records: list[dict], path: str | Path, title: str = "") -> None:
-    """Two panels: mean normalised regret against evaluations, and against cumulative
-    decision time (log scale), one line per method."""
+# one colour per method in every plot
+METHOD_COLORS = {
+    "icee-greedy": "C0", "icee-sample": "C9", "icee-greedy-pi": "C0", "icee-greedy-ei": "C6", "icee-sample-pi": "C9",
+    "icee-sample-ei": "C8", "gp-ei": "C1", "gp-pi": "C5", "gp-ucb": "C4", "gp-ts": "C7", "random": "0.45",
+    "oracle-pi": "C2", "oracle-ei": "C3", "oracle-ucb": "C8", "oracle-ts": "C5",
+}
+FLOOR = 1e-6  # regret is drawn on a log scale; values below this are drawn at it
+
+
+def plot_regret(records: list[dict], path: str | Path, title: str = "", metric: str | None = None) -> None:
+    """Two panels: mean regret against evaluations, and against cumulative decision time
+    (log scales), one line per method in its fixed colour, with a ±1 s.e. band.
+
+    Args:
+        records: run records; path: the PNG to write; title: its title (name the suite,
+            dimension and variant).
+        metric: ``"regret"`` (normalised) or ``"scale_free"`` (fraction of the pool better
+            than the best found). Default: scale-free where normalised regret is uninformative
+            (the FCNet tables, or every method's final mean below 1e-3).
+
+    Raises:
+        InputError: there is no successful run to plot.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ok = [r for r in records if r.get("status") == "ok"]
+    ok = [r for r in records if r.get("status") == "ok" and "regret" in r]
+    if not ok:
+        raise InputError(f"no successful runs to plot for {title or path!s}")
     by = defaultdict(list)
     for r in ok:
         by[r["method"]].append(r)
+    if metric is None:
+        finals = [np.mean([r["regret"][-1] for r in rs]) for rs in by.values()]
+        metric = "scale_free" if ok[0].get("suite") == "fcnet" or max(finals) < 1e-3 else "regret"
+    label = {"regret": "mean normalised regret", "scale_free": "mean scale-free regret (fraction of pool better)"}[metric]
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
-    for m, rs in sorted(by.items()):
-        T = min(len(r["regret"]) for r in rs)
-        reg = np.array([r["regret"][:T] for r in rs])
+    for k, (m, rs) in enumerate(sorted(by.items())):
+        color = METHOD_COLORS.get(m, f"C{k % 10}")
+        T = min(len(r[metric]) for r in rs)
+        reg = np.array([r[metric][:T] for r in rs])
         mean = reg.mean(0)
         se = reg.std(0, ddof=1) / math.sqrt(len(rs)) if len(rs) > 1 else np.zeros(T)
         x = np.arange(1, T + 1)
-        a1.plot(x, mean, label=m)
-        a1.fill_between(x, np.maximum(mean - se, 1e-6), mean + se, alpha=0.2)
+        a1.plot(x, np.maximum(mean, FLOOR), label=f"{m} (n={len(rs)})", color=color)
+        a1.fill_between(x, np.maximum(mean - se, FLOOR), np.maximum(mean + se, FLOOR), alpha=0.2, color=color,
+                        label="±1 s.e." if k == 0 else None)
         ct = np.median(np.array([np.cumsum(r["step_times"][:T]) for r in rs]), 0)
-        a2.plot(np.maximum(ct, 1e-5), mean, label=m)
+        a2.plot(np.maximum(ct, 1e-5), np.maximum(mean, FLOOR), label=m, color=color)
     for a in (a1, a2):
         a.set_yscale("log")
-        a.set_ylabel("mean normalised regret")
+        a.set_ylabel(label)
+        a.axhline(FLOOR, ls=":", color="0.5", lw=1)
+        a.text(0.01, FLOOR, f" floor {FLOOR:g}", transform=a.get_yaxis_transform(), va="bottom", fontsize=7, color="0.4")
         a.grid(alpha=0.3)
     a1.set_xlabel("evaluations")
     a2.set_xlabel("cumulative decision time (s, median over runs)")
     a2.set_xscale("log")
-    a1.legend()
+    a1.legend(fontsize=8)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
