@@ -107,7 +107,7 @@ def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None =
     try:
         task = make_task(spec)
         rec.update(suite=task.suite, task=task.name, n=int(task.X.shape[0]), d=int(task.X.shape[1]))
-        init = initial_indices(task.name, len(task.X), seed, n_init)
+        init = initial_indices(task.design_key or task.name, len(task.X), seed, n_init)
         obs_rng = np.random.default_rng([seed, 99])
         opt = make_method(method, model, task)
         f = lambda i: task.observe(i, obs_rng)

@@ -21,14 +21,31 @@ import torch
 from icee_bo.priors import GPPriorConfig, sample_gp_tasks
 from icee_bo.errors import InputError
 
-__all__ = ["Task", "SUITES", "GP_VARIANTS", "SYNTHETIC", "build_tasks", "make_task"]
+__all__ = ["Task", "SUITES", "GP_VARIANTS", "OUTPUT_TRANSFORMS", "SYNTHETIC", "build_tasks", "make_task"]
 
 GP_VARIANTS = {
     "in": {},
     "short-ls": {"lengthscale_range": (0.03, 0.07)},
     "long-ls": {"lengthscale_range": (0.5, 1.5)},
     "noisy": {"noise_prob": 1.0, "noise_range": (0.1, 0.1)},
+    "log": {},  # the "in" functions, observed through a log (see OUTPUT_TRANSFORMS)
+    "power": {},  # the "in" functions, observed through a 4th power
 }
+
+
+def _log_transform(f: np.ndarray) -> np.ndarray:
+    lo, span = f.min(), f.max() - f.min()
+    return np.log(f - lo + 0.01 * span)  # stretches the region near the minimum by up to 100x
+
+
+def _power_transform(f: np.ndarray) -> np.ndarray:
+    lo, span = f.min(), f.max() - f.min()
+    return ((f - lo) / span) ** 4  # squeezes everything near the minimum together
+
+
+# increasing maps of the "in" functions: the optimiser sees the transformed values, while regret is
+# measured on the original ones, so each table is directly comparable with the "in" table
+OUTPUT_TRANSFORMS = {"log": _log_transform, "power": _power_transform}
 
 # name: (constructor kwargs for each dimension it runs at); None = its standard dimension
 SYNTHETIC = {
@@ -50,6 +67,8 @@ class Task:
         values: ``(N,)`` true objective (lower is better), for regret.
         observe: ``(index, rng) -> observed value`` (noise, or a table seed draw).
         hyper: the true GP hyperparameters (gp-prior tasks only; for the oracle methods).
+        design_key: the name whose initial design this task shares (default ``name``): a
+            transformed copy of a task starts from the same points as the original.
     """
 
     suite: str
@@ -58,6 +77,7 @@ class Task:
     values: np.ndarray
     observe: Callable[[int, np.random.Generator], float]
     hyper: object = None
+    design_key: str | None = None
 
 
 def _exact(values: np.ndarray):
@@ -69,12 +89,17 @@ def _gp_task(d: int, n: int, k: int, variant: str) -> Task:
         raise InputError(f"Unknown gp-prior variant {variant!r}; valid variants are {sorted(GP_VARIANTS)}")
     cfg = replace(GPPriorConfig(d_min=d, d_max=d, pad_to=max(d, 1), designs=("uniform",)), **GP_VARIANTS[variant])
     gen = torch.Generator().manual_seed(10_000_019 * d + 7919 * k + n)  # disjoint from training streams
+    # (the "log" and "power" variants draw exactly the "in" functions: their prior settings are equal)
     tb = sample_gp_tasks(cfg, 1, n, gen)
     X, f = tb.x[0].double().numpy(), tb.f[0].double().numpy()
     noise = float(tb.noise_std[0])
     observe = _exact(f)
     if noise > 0:
         observe = lambda i, rng, f=f, s=noise: float(f[i] + s * rng.standard_normal())
+    if variant in OUTPUT_TRANSFORMS:
+        observe = _exact(OUTPUT_TRANSFORMS[variant](f))
+        return Task("gp-prior", f"gp-{variant}-d{d}-n{n}-f{k}", X, f, observe,  # no oracle: y is not a GP draw
+                    design_key=f"gp-in-d{d}-n{n}-f{k}")
     from icee_bo.baselines.oracle import GPHyperparameters
 
     hyper = GPHyperparameters(x=X, lengthscale=tb.lengthscale[0, :d].numpy(), outputscale=float(tb.outputscale[0]),
