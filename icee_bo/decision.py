@@ -6,7 +6,9 @@ Everything that proposes a point with an ICEE model goes through here: ``Optimiz
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 
 import numpy as np
 import torch
@@ -14,9 +16,31 @@ import torch
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
-__all__ = ["CandidateScorer", "choose", "fantasy_history", "MODES"]
+__all__ = ["CandidateScorer", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
+# at and above this many candidates x history size a decision uses all cores; below it one thread
+# (measured in benchmarks/README.md, "Threads": small decisions are dominated by per-op overhead,
+# and extra threads only add synchronisation, and contention costs up to 60x)
+THREADS_LARGE_N = 8192
+
+
+@contextlib.contextmanager
+def intra_op_threads(threads: int | None):
+    """Run the block with ``torch.set_num_threads(threads)``, restoring the previous count after.
+
+    ``None`` leaves the count alone. (The count is process-wide: do not change it from two
+    threads at once.)
+    """
+    if threads is None or threads == torch.get_num_threads():
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 class CandidateScorer:
@@ -31,14 +55,19 @@ class CandidateScorer:
         d: ``(B,)`` active dimensions per task when rows are zero-padded; default ``d``.
         chunk: candidates scored per forward pass (bounds memory for large N).
         acquisition: what the scores rank by, one of the model's ``cfg.acquisitions``.
+        threads: intra-op threads per decision: an integer, None (torch's current setting), or
+            ``"auto"`` (1 below :data:`THREADS_LARGE_N` candidates, all cores above).
     """
 
     def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
-                 acquisition: str = "pi"):
+                 acquisition: str = "pi", threads: int | str | None = None):
         if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
             raise InputError(f"chunk must be a positive integer, got {chunk!r}")
         if acquisition not in model.cfg.acquisitions:
             raise InputError(f"acquisition must be one of {model.cfg.acquisitions} for this model, got {acquisition!r}")
+        if not (threads is None or threads == "auto" or (isinstance(threads, int) and not isinstance(threads, bool)
+                                                         and threads >= 1)):
+            raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
         self.model = model.eval()
         self.acquisition = acquisition
         p = next(model.parameters())
@@ -51,7 +80,9 @@ class CandidateScorer:
         d = torch.full((B,), width, dtype=torch.long) if d is None else torch.as_tensor(d, dtype=torch.long)
         self.d = d.to(p.device)
         self.chunk = chunk
-        with torch.inference_mode():
+        n = x.shape[1]
+        self.threads = (1 if n < THREADS_LARGE_N else os.cpu_count() or 1) if threads == "auto" else threads
+        with intra_op_threads(self.threads), torch.inference_mode():
             self.q = model.embed_candidates(self.x, self.d)  # (B, N, width), once per campaign
 
     @property
@@ -88,7 +119,7 @@ class CandidateScorer:
             raise InputError(f"Need a history of equal lengths, got points {tuple(xh.shape)} and values {tuple(y.shape)}")
         valid = torch.ones(y.shape, dtype=torch.bool, device=dev)
         out = torch.full(self.x.shape[:2], math.nan, device=dev)  # any entry left unscored fails the finite check
-        with torch.inference_mode():
+        with intra_op_threads(self.threads), torch.inference_mode():
             memory, key_mask = self.model.encode_history(xh, y, valid, self.d)
             for s in range(0, self.n, self.chunk):
                 sl = slice(s, s + self.chunk)

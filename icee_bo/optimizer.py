@@ -320,6 +320,10 @@ class Optimizer(MinimizeMixin):
             with the incumbent value imputed).
         device: torch device for the model.
         chunk: candidates scored per forward pass (memory bound for large N), a positive integer.
+        threads: intra-op threads per decision: ``"auto"`` (the default: one thread below
+            :data:`~icee_bo.decision.THREADS_LARGE_N` candidates, where more threads only add
+            overhead and suffer most from contention, all cores above), an integer, or None
+            (leave torch's setting alone).
 
     Example:
         >>> from icee_bo import Optimizer
@@ -329,7 +333,7 @@ class Optimizer(MinimizeMixin):
     """
 
     def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,
-                 batch: str = "sample", device: str = "cpu", chunk: int = 16384):
+                 batch: str = "sample", device: str = "cpu", chunk: int = 16384, threads: int | str | None = "auto"):
         if mode not in MODES:
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         if batch not in BATCH_SCHEMES:
@@ -343,7 +347,11 @@ class Optimizer(MinimizeMixin):
         acquisition = self.model.cfg.acquisition if acquisition is None else acquisition
         if acquisition not in self.model.cfg.acquisitions:
             raise InputError(f"acquisition must be one of {self.model.cfg.acquisitions} for this model, got {acquisition!r}")
+        if not (threads is None or threads == "auto" or (isinstance(threads, (int, np.integer))
+                                                         and not isinstance(threads, bool) and threads >= 1)):
+            raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
         self.mode, self.acquisition, self.batch, self.chunk = mode, acquisition, batch, int(chunk)
+        self.threads = threads if threads in (None, "auto") else int(threads)
         self.d_max = self.model.cfg.d_max
 
     @property
@@ -359,7 +367,7 @@ class Optimizer(MinimizeMixin):
         """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube. Returns the campaign's state."""
         p = next(self.model.parameters())
         return CandidateScorer(self.model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0),
-                               chunk=self.chunk, acquisition=self.acquisition)
+                               chunk=self.chunk, acquisition=self.acquisition, threads=self.threads)
 
     def log_scores(self, state: CandidateScorer, index: np.ndarray, y: np.ndarray) -> torch.Tensor:
         """``(N,)`` log-scores of every candidate (``log p(a | c=1, H)`` up to a constant, or ``log EI``)."""
