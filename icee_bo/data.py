@@ -47,7 +47,8 @@ class Batch:
         xh: ``(S, T, D)`` history points; yh: ``(S, T)`` values; valid: ``(S, T)`` mask;
         d: ``(S,)``; xq: ``(S, Q, D)`` query candidates; q_valid: ``(S, Q)``;
         target: ``(S, Q)`` dense PI labels; improvement: ``(S, Q)`` dense EI labels and
-        imp_weight: ``(S,)`` their per-sequence weight (dense objective); action: ``(S,)``
+        imp_weight: ``(S,)`` their per-sequence weight; exact: ``(S,)`` bool, True where the
+        labels are exact posterior expectations (dense objective); action: ``(S,)``
         position in the queries of the action taken (sparse; queries are then all
         candidates); c: ``(S,)`` its return-to-go; weight: ``(S,)`` its importance weight.
     """
@@ -61,6 +62,7 @@ class Batch:
     target: torch.Tensor | None = None
     improvement: torch.Tensor | None = None
     imp_weight: torch.Tensor | None = None
+    exact: torch.Tensor | None = None
     action: torch.Tensor | None = None
     c: torch.Tensor | None = None
     weight: torch.Tensor | None = None
@@ -102,11 +104,14 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
         pi, ei = exact_expected_improvement(mean, var, inc)
         use = rep(tasks.exact).unsqueeze(1)
         target, gain = torch.where(use, pi, target), torch.where(use, ei, gain)
+        exact_rows = use.squeeze(1)
+    else:
+        exact_rows = torch.zeros(S, dtype=torch.bool)
     scale = value_scale(yh, valid)  # (S, 1) float64
     pool_var = tasks.y.double().var(1).clamp_min(1e-12)  # (B,)
     pool_var = pool_var.unsqueeze(1).expand(B, P).reshape(S, 1)
     imp_weight = (scale.square() / (scale.square() + pool_var)).squeeze(1)
-    return target.float(), (gain / scale).float(), imp_weight.float()
+    return target.float(), (gain / scale).float(), imp_weight.float(), exact_rows
 
 
 def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
@@ -146,7 +151,7 @@ def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
         batch.q_valid = (keys.gather(-1, qi) < 2.0).reshape(S, Q)
         # (B, N, D) -> (B, P, N, D) -> the queries' rows (B, P, Q, D) -> (S, Q, D)
         batch.xq = tasks.x.unsqueeze(1).expand(B, P, N, D).gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
-        batch.target, batch.improvement, batch.imp_weight = _dense_labels(
+        batch.target, batch.improvement, batch.imp_weight, batch.exact = _dense_labels(
             tasks, qi, hist.unsqueeze(1).expand(B, P, T), batch.xq, batch.xh, batch.yh, batch.valid, incumbent,
             cfg.targets == "exact")
     else:

@@ -43,7 +43,8 @@ __all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value
 
 SCORE_RULES = ("logsigmoid", "logit")
 VALUE_FEATURES = ("z", "z+rank")
-ACQUISITIONS = ("pi", "ei")  # what the model's scores rank by: probability or expected improvement
+ACQUISITIONS = ("pi", "ei")
+EI_OUTPUTS = ("softplus", "log")  # what the model's scores rank by: probability or expected improvement
 N_HIST_FEATURES = {"z": 4, "z+rank": 5}  # z, z - z_min, is_best, log(1 + t) [, normal score of the rank]
 
 
@@ -65,6 +66,10 @@ class ModelConfig:
             history size) or ``"z+rank"`` (also the normal score of each value's rank,
             which a monotone transform of ``y`` leaves unchanged).
         ei_head: the second output estimates expected improvement (dense objective only).
+        ei_output: how that output maps to EI: ``"softplus"`` (``EI = softplus(o)``, trained by
+            squared error on the improvement) or ``"log"`` (``EI = exp(o)``: ``o`` is log EI,
+            trained by squared log error on exact-posterior EI where known, which keeps the
+            ranking of the small EIs of late histories accurate).
         acquisition: the rule the optimiser uses by default, one of :data:`ACQUISITIONS`
             (``"ei"`` needs ``ei_head``).
     """
@@ -78,6 +83,7 @@ class ModelConfig:
     score_rule: str = "logsigmoid"
     value_features: str = "z"
     ei_head: bool = False
+    ei_output: str = "softplus"
     acquisition: str = "pi"
 
     def __post_init__(self) -> None:
@@ -90,6 +96,8 @@ class ModelConfig:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.value_features not in VALUE_FEATURES:
             raise ConfigError(f"value_features must be one of {VALUE_FEATURES}, got {self.value_features!r}")
+        if self.ei_output not in EI_OUTPUTS:
+            raise ValueError(f"ei_output must be one of {EI_OUTPUTS}, got {self.ei_output!r}")
         if self.ei_head and self.score_rule != "logsigmoid":
             raise ConfigError("ei_head needs the dense objective's score_rule='logsigmoid'")
         if self.acquisition not in self.acquisitions:
@@ -310,13 +318,15 @@ class ICEEModel(nn.Module):
         if acquisition == "ei":
             if not self.cfg.ei_head:
                 raise ConfigError(f"This model has no EI head; its acquisitions are {self.cfg.acquisitions}")
+            if self.cfg.ei_output == "log":
+                return logits[..., 1]
             return torch.log(self.expected_improvement(logits).clamp_min(1e-30))
         if acquisition != "pi":
             raise ConfigError(f"acquisition must be one of {self.cfg.acquisitions}, got {acquisition!r}")
         c1 = logits[..., 0]
         return F.logsigmoid(c1) if self.cfg.score_rule == "logsigmoid" else c1
 
-    @staticmethod
-    def expected_improvement(logits: torch.Tensor) -> torch.Tensor:
+    def expected_improvement(self, logits: torch.Tensor) -> torch.Tensor:
         """``(...)`` EI estimate (units of :func:`value_scale`) from ``(..., 2)`` outputs of an EI-head model."""
-        return F.softplus(logits[..., 1])
+        o = logits[..., 1]
+        return torch.exp(o.clamp(max=30.0)) if self.cfg.ei_output == "log" else F.softplus(o)

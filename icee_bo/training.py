@@ -65,8 +65,17 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
         bce = F.binary_cross_entropy_with_logits(logits[..., 0], batch.target, reduction="none")
         loss = (bce * batch.q_valid).sum() / (denom * Q)
         if model.cfg.ei_head:  # weighted squared error of the EI estimate (module docstring of icee_bo.data)
-            err = (model.expected_improvement(logits) - batch.improvement).square() * batch.q_valid
-            loss = loss + cfg.ei_weight * (err.sum(1) * batch.imp_weight).sum() / (denom * Q)
+            err = (model.expected_improvement(logits) - batch.improvement).square() * batch.imp_weight.unsqueeze(1)
+            if model.cfg.ei_output == "log":
+                # exact EI targets: Huber error of log EI (quadratic within 1 nat, linear beyond), the
+                # target clamped 12 nats below the sequence's best (the order of hopeless candidates
+                # does not matter); sampled targets stay in EI units
+                log_t = torch.log(batch.improvement.clamp_min(1e-30))
+                top = torch.where(batch.q_valid, log_t, -math.inf).amax(1, keepdim=True)
+                log_t = torch.maximum(log_t, top - 12.0)
+                log_err = F.smooth_l1_loss(logits[..., 1], log_t, reduction="none", beta=1.0)
+                err = torch.where(batch.exact.unsqueeze(1), log_err, err)
+            loss = loss + cfg.ei_weight * (err * batch.q_valid).sum() / (denom * Q)
         return loss
     # sparse: logits[..., 0] for c=1, logits[..., 1] for c=0
     lg = torch.where(batch.c.view(-1, 1) == 1, logits[..., 0], logits[..., 1]).masked_fill(~batch.q_valid, -math.inf)
