@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from icee_bo.benchmarks import build_tasks, read_records, regret_curves, run_all, summarize, summary_markdown
+from icee_bo.benchmarks import build_tasks, make_task, read_records, regret_curves, run_all, summarize, summary_markdown
 from icee_bo.benchmarks import runner
 from icee_bo.benchmarks.hpo_tables import load_table
 from icee_bo.cli import main
@@ -98,3 +98,18 @@ def test_cli_bench_writes_outputs(tmp_path):
     for f in ("runs.jsonl", "summary.md", "summary.json", "regret.png"):
         assert (tmp_path / f).is_file()
     assert json.loads((tmp_path / "summary.json").read_text())["methods"]["random"]["runs"] == 1
+
+
+def test_nasbench201_table_round_trip():
+    from icee_bo.benchmarks.hpo_tables import load_table
+
+    t = load_table("nasbench201", "cifar10")
+    assert t.X.shape == (15625, 6) and np.isfinite(t.mean).all()
+    i = 4321
+    cfg = t.config(i)
+    assert set(cfg) == {f"Op{k}" for k in range(6)}
+    # the candidate row encodes each operation by its choice index
+    assert [t.choices[j].index(cfg[p]) for j, p in enumerate(t.params)] == t.X[i].astype(int).tolist()
+    task = make_task({"kind": "hpo", "benchmark": "nasbench201", "dataset": "cifar10", "noisy": True})
+    draws = {task.observe(i, np.random.default_rng(s)) for s in range(20)}
+    assert draws <= set(t.samples[i][~np.isnan(t.samples[i])].tolist())

@@ -6,8 +6,8 @@ Suites:
   distribution (``variant="in"``) or shifted (``short-ls``, ``long-ls``, ``noisy``).
 * ``synthetic``: BoTorch's test functions evaluated on random (or Sobol) candidates
   inside their bounds.
-* ``hpobench`` / ``fcnet``: exhaustive HPO tables; ``-noisy`` variants draw one seed per
-  evaluation.
+* ``hpobench`` / ``fcnet`` / ``nasbench201``: exhaustive HPO and NAS tables; ``--noisy``
+  variants draw one seed per evaluation.
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ SYNTHETIC = {
     "HolderTable": [None], "Hartmann": [3, 6], "StyblinskiTang": [2, 4, 8], "Shekel": [None],
     "Beale": [None], "Griewank": [2, 4, 8],
 }
-SUITES = ("gp-prior", "synthetic", "hpobench", "fcnet")
+SUITES = ("gp-prior", "synthetic", "hpobench", "fcnet", "nasbench201")
 
 
 @dataclass
@@ -133,7 +133,9 @@ def _hpo_task(benchmark: str, dataset: str, noisy: bool) -> Task:
     t = load_table(benchmark, dataset)
     observe = _exact(t.mean)
     if noisy:
-        observe = lambda i, rng, s=t.samples: float(s[i, rng.integers(s.shape[1])])
+        def observe(i, rng, s=t.samples):
+            row = s[i][~np.isnan(s[i])]  # the seeds this configuration has
+            return float(row[rng.integers(len(row))])
     return Task(benchmark, f"{dataset}{'-noisy' if noisy else ''}", t.X, t.mean, observe)
 
 
