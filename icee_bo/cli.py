@@ -134,6 +134,7 @@ def _scale(args: argparse.Namespace) -> int:
     import json
 
     from icee_bo.benchmarks import growth_exponent, make_method, time_decisions
+    from icee_bo.benchmarks.scale import decision_breakdown
 
     _positive(args, "repeats", "n", "t", "d")
     _distinct(args, "methods")
@@ -147,6 +148,9 @@ def _scale(args: argparse.Namespace) -> int:
         if Path(args.out).is_dir():
             raise InputError(f"--out {args.out} is a directory; give a file name for the JSON")
     methods = {m: make_method(m, args.model) for m in args.methods}
+    for name, m in methods.items():
+        if name.startswith("icee"):
+            m.threads = args.threads if args.threads == "auto" else int(args.threads)
     rows = []
     print(f"{'method':<12} {'N':>7} {'t':>5} {'median s/decision':>18}")
 
@@ -155,14 +159,22 @@ def _scale(args: argparse.Namespace) -> int:
             if name.startswith("gp") and n > args.gp_max_n:
                 continue
             s = time_decisions(m, n, t, d=args.d, repeats=args.repeats)
-            rows.append({"method": name, "n": n, "t": t, "seconds": s})
-            print(f"{name:<12} {n:>7} {t:>5} {s:>18.5f}", flush=True)
+            row = {"method": name, "n": n, "t": t, "seconds": s}
+            extra = ""
+            if name.startswith("icee"):
+                row["breakdown"] = decision_breakdown(m, n, t, d=args.d, repeats=args.repeats)
+                extra = "   (" + ", ".join(f"{k} {v * 1e3:.2f} ms" for k, v in row["breakdown"].items()) + ")"
+            rows.append(row)
+            print(f"{name:<12} {n:>7} {t:>5} {s:>18.5f}{extra}", flush=True)
 
     for n in args.ns:
         measure(n, args.t)
     for t in args.ts:
         measure(args.n, t)
-    result = {"d": args.d, "rows": rows, "exponents": {}, "ratios": {}}
+    import torch
+
+    result = {"d": args.d, "threads": args.threads, "torch_threads": torch.get_num_threads(), "rows": rows,
+              "exponents": {}, "ratios": {}}
     for name in methods:
         byn = [(r["n"], r["seconds"]) for r in rows if r["method"] == name and r["t"] == args.t]
         byt = [(r["t"], r["seconds"]) for r in rows if r["method"] == name and r["n"] == args.n]
@@ -238,6 +250,7 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--repeats", type=int, default=5)
     sc.add_argument("--gp-max-n", type=int, default=100000, help="skip GP methods above this N")
     sc.add_argument("--model", default=None)
+    sc.add_argument("--threads", default="auto", help="ICEE intra-op threads per decision: auto or a number")
     sc.add_argument("--out", default=None, help="write the measurements as JSON here")
     sc.set_defaults(func=_scale)
 

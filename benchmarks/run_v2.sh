@@ -1,0 +1,47 @@
+#!/usr/bin/env bash
+# The commands behind benchmarks/results/v2/ (the model shipped with the EI head), on the 2-core CPU
+# machine, after: pip install -c constraints.txt -e ".[benchmarks]".
+#
+# GP-EI and random-search runs are not rerun where the committed v1 folders hold them: their records
+# (same tasks, seeds, first points and budgets; run keys without a model) are copied in first, and
+# `icee-bo bench` skips finished runs. Their trajectories on the new loop were checked against the
+# committed ones (benchmarks/check_trajectories.py: identical on gp-prior d=2 4/4, synthetic 4/4,
+# random and the old ICEE model everywhere; GP-EI on HPOBench 1/3 identical, the other two diverge
+# after evaluation 69 and 95, from the float64 standardisation now done before BoTorch's).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+R=benchmarks/results
+V=$R/v2
+ORACLES="oracle-pi oracle-ei oracle-ucb"
+seed_from() {  # copy the non-ICEE runs of a v1 folder into a v2 folder
+  mkdir -p "$2"; [ -f "$2/runs.jsonl" ] || python -c "
+import json, sys
+for line in open(sys.argv[1]):
+    r = json.loads(line)
+    if not r['method'].startswith('icee'):
+        print(line, end='')" "$1/runs.jsonl" > "$2/runs.jsonl"
+}
+J="--jobs 2 --no-progress"
+# GP prior, N = 1024, budget 50: the default ICEE (greedy, its default acquisition = EI), its PI head, oracles
+for d in 2 4 6 8; do
+  n=30; [ $d = 2 ] && n=50
+  seed_from $R/gp-prior-d$d $V/gp-prior-d$d
+  icee-bo bench --suite gp-prior --dims $d --tasks $n --budget 50 --out $V/gp-prior-d$d $J \
+    --methods icee-greedy icee-greedy-pi gp-ei random $ORACLES
+done
+# the same 2-D functions observed through a log and a 4th power (regret on the original values)
+for v in log power; do
+  icee-bo bench --suite gp-prior --dims 2 --tasks 30 --budget 50 --variant $v --out $V/gp-prior-d2-$v $J \
+    --methods icee-greedy gp-ei random
+done
+# BoTorch test functions, all dimensions, 5 seeds
+seed_from $R/synthetic-all-dims $V/synthetic-all-dims
+icee-bo bench --suite synthetic --seeds 0 1 2 3 4 --budget 50 --methods icee-greedy gp-ei random --out $V/synthetic-all-dims $J
+# real tables, budget 100
+seed_from $R/hpobench $V/hpobench
+icee-bo bench --suite hpobench --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/hpobench $J
+seed_from $R/fcnet $V/fcnet
+icee-bo bench --suite fcnet --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet $J
+icee-bo bench --suite nasbench201 --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/nasbench201 $J
+# decision time, ICEE beside GP-EI, one process, nothing else running
+icee-bo scale --methods icee-greedy gp-ei --out $V/scale.json
