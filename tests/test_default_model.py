@@ -14,18 +14,21 @@ def test_shipped_model_is_small_and_versioned():
     assert json.loads((folder / "config.json").read_text())["format_version"] == FORMAT_VERSION
 
 
-def test_shipped_model_beats_random_search_on_gp_functions():
+import pytest
+
+
+@pytest.mark.parametrize("acquisition", Optimizer().model.cfg.acquisitions)
+def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
     budget = 30
     icee, rand = [], []
-    opt = Optimizer()
+    opt = Optimizer(acquisition=acquisition)
     for spec in build_tasks("gp-prior", dims=(2,), n=512, count=12):
         task = make_task(spec)
-        rows = {task.X[i].tobytes(): i for i in range(len(task.X))}
-        f = lambda x: float(task.values[rows[x.tobytes()]])
+        f = lambda i: float(task.values[i])
         init = initial_indices(task.name, len(task.X), 0)
-        res = opt.minimize(f, task.X, budget=budget, seed=0, initial_indices=init)
+        res = opt.minimize(f, task.X, budget=budget, seed=0, initial_indices=init, by_index=True)
         icee.append(regret_curves(task.values, res.indices)[0][-1])
         for s in range(5):
-            r = RandomSearch().minimize(f, task.X, budget=budget, seed=s, initial_indices=init)
+            r = RandomSearch().minimize(f, task.X, budget=budget, seed=s, initial_indices=init, by_index=True)
             rand.append(regret_curves(task.values, r.indices)[0][-1])
     assert np.mean(icee) < 0.5 * np.mean(rand), (np.mean(icee), np.mean(rand))

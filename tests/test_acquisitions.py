@@ -1,0 +1,97 @@
+"""Exact-posterior targets, the EI head, rank features and the oracle baselines (issues 9 and 10)."""
+
+import dataclasses
+import math
+
+import numpy as np
+import torch
+
+from icee_bo import Optimizer
+from icee_bo.baselines.oracle import OracleGP
+from icee_bo.benchmarks import build_tasks, make_task
+from icee_bo.config import TrainConfig
+from icee_bo.data import make_batch
+from icee_bo.model import ICEEModel, ModelConfig, history_features
+from icee_bo.priors import (GPPriorConfig, exact_expected_improvement, exact_probability_of_improvement,
+                            posterior_predictive)
+
+
+def test_exact_pi_and_ei_match_monte_carlo():
+    gen = torch.Generator().manual_seed(0)
+    mean, sd, inc = torch.tensor([[0.3, -0.2, 1.0]]), torch.tensor([[0.5, 1.2, 0.1]]), torch.tensor([0.1])
+    pi, ei = exact_expected_improvement(mean.double(), sd.double().square(), inc)
+    draws = mean + sd * torch.randn(200_000, 3, generator=gen)
+    assert torch.allclose(pi[0].float(), (draws < inc).float().mean(0), atol=5e-3)
+    assert torch.allclose(ei[0].float(), (inc - draws).clamp_min(0).mean(0), atol=5e-3)
+
+
+def test_posterior_ignores_padded_history_entries():
+    gen = torch.Generator().manual_seed(1)
+    xh, yh, xq = torch.rand(1, 5, 2, generator=gen), torch.randn(1, 5, generator=gen), torch.rand(1, 7, 2, generator=gen)
+    args = (torch.tensor([[0.3, 0.5]]), torch.tensor([1.2]), torch.tensor([1]), torch.tensor([0.05]))
+    m1, v1 = posterior_predictive(xh, yh, torch.ones(1, 5, dtype=torch.bool), xq, *args)
+    xh2 = torch.cat([xh, torch.rand(1, 3, 2, generator=gen)], 1)
+    yh2 = torch.cat([yh, 100 * torch.randn(1, 3, generator=gen)], 1)
+    m2, v2 = posterior_predictive(xh2, yh2, torch.tensor([[True] * 5 + [False] * 3]), xq, *args)
+    assert torch.allclose(m1, m2, atol=1e-8) and torch.allclose(v1, v2, atol=1e-8)
+
+
+def test_exact_targets_have_the_expectation_of_the_sampled_labels():
+    base = TrainConfig(prior=GPPriorConfig(d_min=1, d_max=3, noise_prob=0.0), model=ModelConfig(ei_head=True),
+                       batch_size=16, queries=64, n_range=(128, 160), t_max=20)
+    ex = dataclasses.replace(base, targets="exact")
+    s = [make_batch(base, k) for k in range(12)]
+    e = [make_batch(ex, k) for k in range(12)]  # the same tasks, histories and queries
+    pi_s = torch.cat([b.target[b.q_valid] for b in s]).mean()
+    pi_e = torch.cat([b.target[b.q_valid] for b in e]).mean()
+    assert abs(float(pi_s - pi_e)) < 0.02 and all(b.exact.all() for b in e)
+    var_s = torch.cat([b.target[b.q_valid] for b in s]).var()
+    var_e = torch.cat([b.target[b.q_valid] for b in e]).var()
+    assert var_e < var_s  # Rao-Blackwellised: same mean, less variance
+
+
+def test_warped_tasks_fall_back_to_sampled_labels():
+    cfg = TrainConfig(prior=GPPriorConfig(d_min=1, d_max=2, warp_prob=1.0), model=ModelConfig(ei_head=True),
+                      targets="exact", batch_size=8, queries=32, n_range=(64, 80), t_max=10)
+    b = make_batch(cfg, 0)
+    assert not b.exact.any() and set(b.target.unique().tolist()) <= {0.0, 1.0}
+
+
+def test_rank_feature_is_invariant_to_increasing_maps():
+    y = torch.tensor([[0.3, -1.2, 2.5, 0.31, 7.0]], dtype=torch.float64)
+    valid = torch.ones_like(y, dtype=torch.bool)
+    a = history_features(y, valid, "z+rank")[..., 4]
+    b = history_features(torch.exp(3 * y), valid, "z+rank")[..., 4]
+    assert torch.equal(a, b) and a[0, 1] < a[0, 0] < a[0, 3] < a[0, 2] < a[0, 4]
+
+
+def test_ei_head_models_are_affine_invariant_and_rank_by_their_head():
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        model = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=1, ei_head=True,
+                                      ei_output="log", value_features="z+rank", acquisition="ei")).eval()
+    X = np.random.default_rng(0).random((300, 2))
+    f = lambda x: float(np.sin(4 * x[0]) * x[1])
+    opt = Optimizer(model=model)
+    assert opt.acquisition == "ei"
+    base = opt.minimize(f, X, budget=12, seed=0)
+    assert base.indices.tolist() == opt.minimize(lambda x: 1e6 * f(x) - 3e7, X, budget=12, seed=0).indices.tolist()
+    assert base.indices.tolist() != Optimizer(model=model, acquisition="pi").minimize(f, X, budget=12, seed=0).indices.tolist()
+
+
+def test_oracle_pi_is_the_exact_pi_and_beats_random():
+    task = make_task(build_tasks("gp-prior", dims=(2,), n=256, count=1)[0])
+    h = task.hyper
+    idx = np.array([3, 40, 100])
+    y = task.values[idx]
+    pi = exact_probability_of_improvement(torch.as_tensor(h.x[idx]), torch.as_tensor(y), torch.as_tensor(h.x),
+                                          torch.as_tensor(h.lengthscale), h.outputscale, h.kernel, h.noise_std)
+    free = np.setdiff1d(np.arange(256), idx)
+    excluded = np.zeros(256, dtype=bool)
+    excluded[idx] = True
+    oracle = OracleGP(h, "pi")
+    got = oracle.propose(oracle.prepare(task.X), idx, y, excluded, 1, np.random.default_rng(0))[0]
+    assert got == free[int(pi[free].argmax())]
+    for rule, q in (("ei", 0.02), ("ucb", 0.02), ("ts", 0.1)):  # Thompson sampling explores more
+        res = OracleGP(h, rule).minimize(lambda i: float(task.values[i]), task.X, budget=20, seed=0, by_index=True)
+        assert res.best_y <= np.quantile(task.values, q), rule
