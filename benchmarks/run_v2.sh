@@ -22,26 +22,36 @@ for line in open(sys.argv[1]):
         print(line, end='')" "$1/runs.jsonl" > "$2/runs.jsonl"
 }
 J="--jobs 2 --no-progress"
+mkdir -p $V
+# timing first, on the quiet machine: ICEE beside GP-EI (one process), then ICEE with 1 and 2 threads
+icee-bo scale --methods icee-greedy gp-ei --ns 100 1000 10000 100000 --ts 10 50 100 200 --out $V/scale.json
+for th in 1 2; do
+  icee-bo scale --methods icee-greedy --ns 1024 8192 32768 100000 --ts 50 --threads $th --out $V/scale-threads-$th.json
+done
+icee-bo scale --methods icee-greedy gp-ei --d 8 --ns 1024 --ts 50 --out $V/scale-d8.json
 # GP prior, N = 1024, budget 50: the default ICEE (greedy, its default acquisition = EI), its PI head, oracles
-for d in 2 4 6 8; do
+for d in 2 4; do
   n=30; [ $d = 2 ] && n=50
   seed_from $R/gp-prior-d$d $V/gp-prior-d$d
   icee-bo bench --suite gp-prior --dims $d --tasks $n --budget 50 --out $V/gp-prior-d$d $J \
-    --methods icee-greedy icee-greedy-pi gp-ei random $ORACLES
+    --methods icee-greedy icee-greedy-pi gp-ei random $ORACLES || echo "(some runs failed; see runs.jsonl)"
 done
 # the same 2-D functions observed through a log and a 4th power (regret on the original values)
 for v in log power; do
   icee-bo bench --suite gp-prior --dims 2 --tasks 30 --budget 50 --variant $v --out $V/gp-prior-d2-$v $J \
     --methods icee-greedy gp-ei random
 done
+for d in 6 8; do
+  seed_from $R/gp-prior-d$d $V/gp-prior-d$d
+  icee-bo bench --suite gp-prior --dims $d --tasks 30 --budget 50 --out $V/gp-prior-d$d $J \
+    --methods icee-greedy icee-greedy-pi gp-ei random $ORACLES || echo "(some runs failed; see runs.jsonl)"
+done
 # BoTorch test functions, all dimensions, 5 seeds
 seed_from $R/synthetic-all-dims $V/synthetic-all-dims
-icee-bo bench --suite synthetic --seeds 0 1 2 3 4 --budget 50 --methods icee-greedy gp-ei random --out $V/synthetic-all-dims $J
+icee-bo bench --suite synthetic --seeds 0 1 2 3 4 --budget 50 --methods icee-greedy gp-ei random --out $V/synthetic-all-dims $J || echo "(some runs failed; see runs.jsonl)"
 # real tables, budget 100
 seed_from $R/hpobench $V/hpobench
-icee-bo bench --suite hpobench --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/hpobench $J
+icee-bo bench --suite hpobench --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/hpobench $J || echo "(some runs failed; see runs.jsonl)"
 seed_from $R/fcnet $V/fcnet
-icee-bo bench --suite fcnet --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet $J
-icee-bo bench --suite nasbench201 --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/nasbench201 $J
-# decision time, ICEE beside GP-EI, one process, nothing else running
-icee-bo scale --methods icee-greedy gp-ei --out $V/scale.json
+icee-bo bench --suite fcnet --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet $J || echo "(some runs failed; see runs.jsonl)"
+icee-bo bench --suite nasbench201 --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/nasbench201 $J || echo "(some runs failed; see runs.jsonl)"

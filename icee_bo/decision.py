@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import contextlib
 import math
-import os
 
 import numpy as np
 import torch
@@ -56,7 +55,7 @@ class CandidateScorer:
         chunk: candidates scored per forward pass (bounds memory for large N).
         acquisition: what the scores rank by, one of the model's ``cfg.acquisitions``.
         threads: intra-op threads per decision: an integer, None (torch's current setting), or
-            ``"auto"`` (1 below :data:`THREADS_LARGE_N` candidates, all cores above).
+            ``"auto"`` (1 below :data:`THREADS_LARGE_N` candidates, torch's current count above).
     """
 
     def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
@@ -81,7 +80,9 @@ class CandidateScorer:
         self.d = d.to(p.device)
         self.chunk = chunk
         n = x.shape[1]
-        self.threads = (1 if n < THREADS_LARGE_N else os.cpu_count() or 1) if threads == "auto" else threads
+        # "auto": one thread for small sets; for large ones every thread torch may use here (all cores
+        # by default, 1 inside a benchmark worker that was limited to one)
+        self.threads = (1 if n < THREADS_LARGE_N else torch.get_num_threads()) if threads == "auto" else threads
         with intra_op_threads(self.threads), torch.inference_mode():
             self.q = model.embed_candidates(self.x, self.d)  # (B, N, width), once per campaign
 

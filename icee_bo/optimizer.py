@@ -322,7 +322,7 @@ class Optimizer(MinimizeMixin):
         chunk: candidates scored per forward pass (memory bound for large N), a positive integer.
         threads: intra-op threads per decision: ``"auto"`` (the default: one thread below
             :data:`~icee_bo.decision.THREADS_LARGE_N` candidates, where more threads only add
-            overhead and suffer most from contention, all cores above), an integer, or None
+            overhead and suffer most from contention, torch's thread count above), an integer, or None
             (leave torch's setting alone).
 
     Example:
