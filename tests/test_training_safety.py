@@ -8,18 +8,15 @@ import signal
 import pytest
 
 from icee_bo import training
-from icee_bo.config import config_from_dict, TrainConfig
+from icee_bo.config import TrainConfig, config_from_dict
 from icee_bo.data import prior_batches
 from icee_bo.errors import ConfigError, InputError, TrainingError
 from icee_bo.model import ModelConfig
-from icee_bo.priors import GPPriorConfig
+from test_training import TINY as BASE
 
-TINY = TrainConfig(
-    prior=GPPriorConfig(d_min=1, d_max=2),
-    model=ModelConfig(width=16, heads=2, history_layers=1, candidate_layers=1),
-    steps=30, batch_size=4, prefixes=2, queries=16, n_range=(40, 48), t_max=10,
-    lr=3e-3, warmup=2, val_every=1000, val_tasks=4, val_n=24, val_budget=5, checkpoint_every_s=1e9,
-)
+# the training tests' tiny run, smaller still (these tests train several times)
+TINY = dataclasses.replace(BASE, model=ModelConfig(width=16, heads=2, history_layers=1, candidate_layers=1),
+                           steps=30, batch_size=4, queries=16, n_range=(40, 48), t_max=10, warmup=2, val_n=24)
 
 
 def _steps(folder):
