@@ -45,6 +45,11 @@ def _train(args: argparse.Namespace) -> int:
     from icee_bo.data import logged_batches, prior_batches
 
     cfg = load_config(args.config)
+    if args.threads is not None:
+        _positive(args, "threads")
+        import torch
+
+        torch.set_num_threads(args.threads)
     source = val_sampler = None
     if args.tables:
         from icee_bo.priors import TablePrior, load_tables
@@ -211,6 +216,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--device", default="cpu", help="cpu or cuda")
     t.add_argument("--minutes", type=float, default=None, help="stop (with a checkpoint) after this many minutes")
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    t.add_argument("--threads", type=int, default=None,
+                   help="intra-op threads (default: torch's, all cores); use 1 per run when runs share the cores")
     t.add_argument("--tables", default=None, help=".npz of user tables X_0, y_0, X_1, y_1, ... (a table prior)")
     t.add_argument("--logs", default=None, help=".npz of logged trajectories (see icee_bo.logged_trajectories.save_logs)")
     t.set_defaults(func=_train)
