@@ -251,3 +251,11 @@ def test_non_finite_weights_are_refused_even_with_a_matching_checksum(tmp_path, 
     save_model(tmp_path, tiny_model)  # a consistent checksum over bad weights
     with pytest.raises(CheckpointError, match="non-finite"):
         load_model(tmp_path)
+
+
+def test_exact_speed_settings_do_not_change_decisions(shipped):
+    """Threads and chunking claim to be exact: the same indices on a fixed seed."""
+    X2 = np.random.default_rng(5).random((3000, 2))
+    base = Optimizer(threads=1).minimize(f, X2, budget=15, seed=0)
+    for kw in ({"threads": 2}, {"chunk": 257}, {"threads": None}):
+        assert Optimizer(**kw).minimize(f, X2, budget=15, seed=0).indices.tolist() == base.indices.tolist(), kw
