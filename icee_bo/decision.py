@@ -18,10 +18,12 @@ from icee_bo.model import ICEEModel
 __all__ = ["CandidateScorer", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
-# at and above this many candidates x history size a decision uses all cores; below it one thread
-# (measured in benchmarks/README.md, "Threads": small decisions are dominated by per-op overhead,
-# and extra threads only add synchronisation, and contention costs up to 60x)
-THREADS_LARGE_N = 8192
+# at and above this many candidates a decision uses torch's thread count; below it one thread.
+# Measured on the quiet 2-core machine (benchmarks/results/v2/scale-threads-*.json, d = 2, t = 50):
+# N = 1024: 5.8 ms with 1 thread, 4.5 ms with 2 (a wash within run-to-run noise); N = 8192: 34.6 vs
+# 21.0 ms; N = 32768: 134 vs 93 ms. Under contention extra threads cost up to 60x (issue 13), so
+# small sets, where they gain least, stay on one.
+THREADS_LARGE_N = 4096
 
 
 @contextlib.contextmanager
