@@ -103,7 +103,7 @@ def test_export_repr_and_plot(df, tmp_path, tiny_model):
 
 def test_settings_survive_save_and_load(tmp_path):
     X = np.random.default_rng(0).random((50, 2))
-    camp = Campaign(X, seed=np.int64(3), optimizer=Optimizer(mode="sample", batch="fantasy"))
+    camp = Campaign(X, seed=np.int64(3), optimizer=Optimizer(mode="sample", batch="fantasy", acquisition="pi"))
     camp.tell(0, 1.0)
     camp.save(tmp_path / "c.json")
     back = Campaign.load(tmp_path / "c.json")
