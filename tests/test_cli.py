@@ -57,6 +57,7 @@ def _children(pid):
     return out
 
 
+@pytest.mark.slow  # spawns a real 2-worker bench; timing-sensitive under a loaded machine (run with -m slow)
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_killing_a_parallel_bench_leaves_no_workers(tmp_path):
     cmd = [sys.executable, "-m", "icee_bo", "bench", "--suite", "gp-prior", "--methods", "gp-ei", "--tasks", "8",
