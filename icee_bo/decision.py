@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 
 import numpy as np
 import torch
@@ -15,7 +16,7 @@ import torch
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
-__all__ = ["CandidateScorer", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
+__all__ = ["CandidateScorer", "check_scoring_settings", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
 # at and above this many candidates a decision uses torch's thread count; below it one thread.
@@ -44,6 +45,24 @@ def intra_op_threads(threads: int | None):
         torch.set_num_threads(before)
 
 
+def check_scoring_settings(cfg, chunk, acquisition, threads) -> tuple:
+    """The one check of how a model scores candidates; returns ``(chunk, acquisition, threads)``
+    normalised (numpy integers become ``int``).
+
+    Raises:
+        InputError: ``chunk`` not a positive integer, an acquisition the model (``cfg``) lacks,
+            or ``threads`` not a positive integer, ``"auto"`` or None.
+    """
+    if isinstance(chunk, (bool, np.bool_)) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise InputError(f"chunk must be a positive integer, got {chunk!r}")
+    if acquisition not in cfg.acquisitions:
+        raise InputError(f"acquisition must be one of {cfg.acquisitions} for this model, got {acquisition!r}")
+    if not (threads is None or threads == "auto" or (isinstance(threads, (int, np.integer))
+                                                     and not isinstance(threads, (bool, np.bool_)) and threads >= 1)):
+        raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
+    return int(chunk), acquisition, threads if threads in (None, "auto") else int(threads)
+
+
 class CandidateScorer:
     """Scores a fixed candidate set (per task) given histories; batched over B tasks.
 
@@ -62,13 +81,7 @@ class CandidateScorer:
 
     def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
                  acquisition: str = "pi", threads: int | str | None = None):
-        if isinstance(chunk, bool) or not isinstance(chunk, int) or chunk < 1:
-            raise InputError(f"chunk must be a positive integer, got {chunk!r}")
-        if acquisition not in model.cfg.acquisitions:
-            raise InputError(f"acquisition must be one of {model.cfg.acquisitions} for this model, got {acquisition!r}")
-        if not (threads is None or threads == "auto" or (isinstance(threads, int) and not isinstance(threads, bool)
-                                                         and threads >= 1)):
-            raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
+        chunk, acquisition, threads = check_scoring_settings(model.cfg, chunk, acquisition, threads)
         self.model = model.eval()
         self.acquisition = acquisition
         p = next(model.parameters())
@@ -92,7 +105,7 @@ class CandidateScorer:
     def n(self) -> int:
         return self.x.shape[1]
 
-    def log_scores(self, index: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    def log_scores(self, index: torch.Tensor, y: torch.Tensor, timings: dict | None = None) -> torch.Tensor:
         """Log-scores of every candidate: ``log p(a | c=1, H)`` up to a constant, or ``log EI``.
 
         Args:
@@ -107,11 +120,13 @@ class CandidateScorer:
         if index.ndim != 2 or index.shape[1] < 1:
             raise InputError(f"Need index of shape (B, t>=1), got {tuple(index.shape)}")
         xh = torch.gather(self.x, 1, index.unsqueeze(-1).expand(-1, -1, self.x.shape[-1]))  # (B, t, D)
-        return self.log_scores_at(xh, y)
+        return self.log_scores_at(xh, y, timings)
 
-    def log_scores_at(self, xh: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+    def log_scores_at(self, xh: torch.Tensor, y: torch.Tensor, timings: dict | None = None) -> torch.Tensor:
         """As :meth:`log_scores`, with the history given by its points ``xh`` ``(B, t, d)``
-        (unit cube; zero-padded here to ``d_max``) instead of candidate indices."""
+        (unit cube; zero-padded here to ``d_max``) instead of candidate indices. If ``timings`` is
+        a dict, the seconds spent encoding the history and on the candidate path are added to it
+        (keys ``"encode"``, ``"candidates"``)."""
         dev = self.x.device
         xh = torch.as_tensor(xh, dtype=self.x.dtype, device=dev)
         if xh.shape[-1] < self.x.shape[-1]:
@@ -123,11 +138,16 @@ class CandidateScorer:
         valid = torch.ones(y.shape, dtype=torch.bool, device=dev)
         out = torch.full(self.x.shape[:2], math.nan, device=dev)  # any entry left unscored fails the finite check
         with intra_op_threads(self.threads), torch.inference_mode():
+            t0 = time.perf_counter()
             memory, key_mask = self.model.encode_history(xh, y, valid, self.d)
+            t1 = time.perf_counter()
             for s in range(0, self.n, self.chunk):
                 sl = slice(s, s + self.chunk)
                 logits = self.model.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d)
                 out[:, sl] = self.model.log_policy(logits, self.acquisition)
+        if timings is not None:
+            timings["encode"] = timings.get("encode", 0.0) + t1 - t0
+            timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t1
         return out
 
 

@@ -21,7 +21,7 @@ import torch
 
 from icee_bo.candidates import as_candidate_array, to_minimized
 from icee_bo.checkpoints import load_model
-from icee_bo.decision import MODES, CandidateScorer, choose, fantasy_history
+from icee_bo.decision import MODES, CandidateScorer, check_scoring_settings, choose, fantasy_history
 from icee_bo.errors import DecisionError, IceeBoError, InputError, LoopError
 from icee_bo.model import ICEEModel
 
@@ -338,20 +338,13 @@ class Optimizer(MinimizeMixin):
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         if batch not in BATCH_SCHEMES:
             raise InputError(f"batch must be one of {BATCH_SCHEMES}, got {batch!r}")
-        if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
-            raise InputError(f"chunk must be a positive integer, got {chunk!r}")
         # where the weights came from (None for a model object): saved in campaign files
         self.model_path = None if isinstance(model, ICEEModel) else str(model) if model is not None else None
         self.model = model if isinstance(model, ICEEModel) else load_model(model, device=device)
         self.model = self.model.to(device).eval()
         acquisition = self.model.cfg.acquisition if acquisition is None else acquisition
-        if acquisition not in self.model.cfg.acquisitions:
-            raise InputError(f"acquisition must be one of {self.model.cfg.acquisitions} for this model, got {acquisition!r}")
-        if not (threads is None or threads == "auto" or (isinstance(threads, (int, np.integer))
-                                                         and not isinstance(threads, bool) and threads >= 1)):
-            raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
-        self.mode, self.acquisition, self.batch, self.chunk = mode, acquisition, batch, int(chunk)
-        self.threads = threads if threads in (None, "auto") else int(threads)
+        self.chunk, self.acquisition, self.threads = check_scoring_settings(self.model.cfg, chunk, acquisition, threads)
+        self.mode, self.batch = mode, batch
         self.d_max = self.model.cfg.d_max
 
     @property

@@ -38,35 +38,26 @@ def decision_breakdown(optimizer, n: int, t: int, d: int = 2, repeats: int = 5, 
     """
     import torch
 
-    from icee_bo.decision import choose, intra_op_threads
+    from icee_bo.decision import choose
 
     rng = np.random.default_rng(seed)
     X = rng.random((n, d))
     y = np.sin(6 * X).sum(1)
-    index = rng.choice(n, size=t, replace=False)
+    index = torch.as_tensor(rng.choice(n, size=t, replace=False)).view(1, -1)
     state = optimizer.prepare(X)
-    m = optimizer.model
-    idx = torch.as_tensor(index).view(1, -1)
-    xh = state.x[:, idx[0]]
-    yh = torch.as_tensor(y[index]).view(1, -1)
-    valid = torch.ones(1, t, dtype=torch.bool)
+    yh = torch.as_tensor(y[index.numpy()])
     excluded = torch.zeros(1, n, dtype=torch.bool)
-    excluded[0, idx[0]] = True
+    excluded[0, index[0]] = True
     gen = torch.Generator().manual_seed(0)
     out = {"encode": [], "candidates": [], "select": []}
-    with intra_op_threads(state.threads), torch.inference_mode():
-        for _ in range(repeats + 1):
-            t0 = time.perf_counter()
-            memory, key_mask = m.encode_history(xh, yh, valid, state.d)
-            t1 = time.perf_counter()
-            scores = torch.cat([m.log_policy(m.score(state.q[:, s:s + state.chunk], state.x[:, s:s + state.chunk], memory,
-                                                     key_mask, xh, state.d), state.acquisition)
-                                for s in range(0, n, state.chunk)], 1)
-            t2 = time.perf_counter()
-            choose(scores, excluded, "greedy", gen)
-            t3 = time.perf_counter()
-            for k, v in zip(out, (t1 - t0, t2 - t1, t3 - t2)):
-                out[k].append(v)
+    for _ in range(repeats + 1):
+        parts: dict = {}
+        scores = state.log_scores(index, yh, timings=parts)  # the decision routine itself, timed inside
+        t0 = time.perf_counter()
+        choose(scores, excluded, "greedy", gen)
+        parts["select"] = time.perf_counter() - t0
+        for k in out:
+            out[k].append(parts[k])
     return {k: float(np.median(v[1:])) for k, v in out.items()}
 
 
