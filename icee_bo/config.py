@@ -53,6 +53,8 @@ class TrainConfig:
             held-out tasks of ``val_n`` candidates: mean normalised regret over budgets
             5..``val_budget`` (:func:`icee_bo.training.validation_auc`).
         checkpoint_every_s: seconds between checkpoints.
+        init_from: a model folder to start from (:func:`icee_bo.warm_start.warm_start`: its
+            weights where the architectures agree), or ``""`` for a fresh initialisation.
     """
 
     prior: GPPriorConfig = field(default_factory=GPPriorConfig)
@@ -79,6 +81,7 @@ class TrainConfig:
     val_n: int = 256
     val_budget: int = 50
     checkpoint_every_s: float = 180.0
+    init_from: str = ""
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:

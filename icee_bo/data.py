@@ -50,7 +50,8 @@ class Batch:
         imp_weight: ``(S,)`` their per-sequence weight; exact: ``(S,)`` bool, True where the
         labels are exact posterior expectations (dense objective); action: ``(S,)``
         position in the queries of the action taken (sparse; queries are then all
-        candidates); c: ``(S,)`` its return-to-go; weight: ``(S,)`` its importance weight.
+        candidates); c: ``(S,)`` its return-to-go; weight: ``(S,)`` its importance weight;
+        cat: ``(S, D)`` bool categorical dimensions, or None when there are none.
     """
 
     xh: torch.Tensor
@@ -66,6 +67,7 @@ class Batch:
     action: torch.Tensor | None = None
     c: torch.Tensor | None = None
     weight: torch.Tensor | None = None
+    cat: torch.Tensor | None = None
 
     def to(self, device) -> "Batch":
         return Batch(**{k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in self.__dict__.items()})
@@ -100,7 +102,8 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
             xh = lat.gather(2, hist_idx.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, -1, D)
             xq = lat.gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
         mean, var = posterior_predictive(xh, yh, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
-                                         rep(tasks.kernel), rep(tasks.noise_std))
+                                         rep(tasks.kernel), rep(tasks.noise_std),
+                                         None if tasks.cat is None else rep(tasks.cat))
         pi, ei = exact_expected_improvement(mean, var, inc)
         use = rep(tasks.exact).unsqueeze(1)
         target, gain = torch.where(use, pi, target), torch.where(use, ei, gain)
@@ -143,7 +146,8 @@ def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
     incumbent = torch.where(valid, yh.unsqueeze(1), math.inf).min(-1).values  # (B, P)
     evaluated = torch.zeros(B, P, N, dtype=torch.bool)
     evaluated.scatter_(2, hist.unsqueeze(1).expand(B, P, T), valid)
-    batch = Batch(xh=rep(xh), yh=rep(yh), valid=valid.reshape(S, T), d=rep(tasks.d), xq=None, q_valid=None)
+    batch = Batch(xh=rep(xh), yh=rep(yh), valid=valid.reshape(S, T), d=rep(tasks.d), xq=None, q_valid=None,
+                  cat=None if tasks.cat is None else rep(tasks.cat))
     if cfg.objective == "dense":
         Q = min(cfg.queries, N)
         keys = torch.rand(B, P, N, generator=gen).masked_fill(evaluated, 2.0)

@@ -12,6 +12,7 @@ import time
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
@@ -45,14 +46,23 @@ def intra_op_threads(threads: int | None):
         torch.set_num_threads(before)
 
 
-def check_scoring_settings(cfg, chunk, acquisition, threads) -> tuple:
-    """The one check of how a model scores candidates; returns ``(chunk, acquisition, threads)``
-    normalised (numpy integers become ``int``).
+def _is_int(v) -> bool:
+    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+
+
+def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> tuple:
+    """The one check of how a model scores candidates; returns ``(chunk, acquisition, threads,
+    shortlist)`` normalised (numpy integers become ``int``).
 
     Raises:
         InputError: ``chunk`` not a positive integer, an acquisition the model (``cfg``) lacks,
-            or ``threads`` not a positive integer, ``"auto"`` or None.
+            ``threads`` not a positive integer, ``"auto"`` or None, or ``shortlist`` not None
+            or a positive integer, or given for a model without a first-stage scorer.
     """
+    if not (shortlist is None or (_is_int(shortlist) and shortlist >= 1)):
+        raise InputError(f"shortlist must be None or a positive integer, got {shortlist!r}")
+    if shortlist is not None and not cfg.screen:
+        raise InputError("shortlist needs a model with a first-stage scorer (its config has screen = false)")
     if isinstance(chunk, (bool, np.bool_)) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise InputError(f"chunk must be a positive integer, got {chunk!r}")
     if acquisition not in cfg.acquisitions:
@@ -60,7 +70,8 @@ def check_scoring_settings(cfg, chunk, acquisition, threads) -> tuple:
     if not (threads is None or threads == "auto" or (isinstance(threads, (int, np.integer))
                                                      and not isinstance(threads, (bool, np.bool_)) and threads >= 1)):
         raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
-    return int(chunk), acquisition, threads if threads in (None, "auto") else int(threads)
+    return (int(chunk), acquisition, threads if threads in (None, "auto") else int(threads),
+            None if shortlist is None else int(shortlist))
 
 
 class CandidateScorer:
@@ -77,11 +88,19 @@ class CandidateScorer:
         acquisition: what the scores rank by, one of the model's ``cfg.acquisitions``.
         threads: intra-op threads per decision: an integer, None (torch's current setting), or
             ``"auto"`` (1 below :data:`THREADS_LARGE_N` candidates, torch's current count above).
+        cat: ``(d,)`` or ``(B, d)`` bool flags of categorical dimensions (None: none).
+        shortlist: the cascade. None scores every candidate with the full model (the exact path).
+            An integer K: the model's first-stage scorer ranks every candidate, and only the K
+            best (among those not in the history) get the full model's score; the others get the
+            first stage's score shifted 30 nats below the lowest of the shortlist, so greedy
+            choices come from the shortlist and a sample is a sample from the policy restricted
+            to it (the rest keep at most ``e^-30`` of the mass each). No effect when ``N <= K``.
     """
 
     def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
-                 acquisition: str = "pi", threads: int | str | None = None):
-        chunk, acquisition, threads = check_scoring_settings(model.cfg, chunk, acquisition, threads)
+                 acquisition: str = "pi", threads: int | str | None = None, cat: torch.Tensor | None = None,
+                 shortlist: int | None = None):
+        chunk, acquisition, threads, shortlist = check_scoring_settings(model.cfg, chunk, acquisition, threads, shortlist)
         self.model = model.eval()
         self.acquisition = acquisition
         p = next(model.parameters())
@@ -93,13 +112,24 @@ class CandidateScorer:
         self.x[..., :width] = torch.as_tensor(x, dtype=p.dtype, device=p.device)
         d = torch.full((B,), width, dtype=torch.long) if d is None else torch.as_tensor(d, dtype=torch.long)
         self.d = d.to(p.device)
+        self.cat = None
+        if cat is not None:
+            c = torch.as_tensor(cat, dtype=torch.bool, device=p.device)
+            c = c.expand(B, -1) if c.ndim == 1 else c
+            if c.shape != (B, width):
+                raise InputError(f"cat must have shape ({width},) or ({B}, {width}), got {tuple(c.shape)}")
+            if bool(c.any()):
+                self.cat = F.pad(c, (0, D - width))
         self.chunk = chunk
+        self.shortlist = shortlist
         n = x.shape[1]
         # "auto": one thread for small sets; for large ones every thread torch may use here (all cores
         # by default, 1 inside a benchmark worker that was limited to one)
         self.threads = (1 if n < THREADS_LARGE_N else torch.get_num_threads()) if threads == "auto" else threads
         with intra_op_threads(self.threads), torch.inference_mode():
-            self.q = model.embed_candidates(self.x, self.d)  # (B, N, width), once per campaign
+            self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, width), once per campaign
+            # the first stage's candidate features, when it may run
+            self.c = model.screen_features(self.q) if shortlist is not None and shortlist < N else None
 
     @property
     def n(self) -> int:
@@ -120,34 +150,55 @@ class CandidateScorer:
         if index.ndim != 2 or index.shape[1] < 1:
             raise InputError(f"Need index of shape (B, t>=1), got {tuple(index.shape)}")
         xh = torch.gather(self.x, 1, index.unsqueeze(-1).expand(-1, -1, self.x.shape[-1]))  # (B, t, D)
-        return self.log_scores_at(xh, y, timings)
+        return self.log_scores_at(xh, y, timings, index)
 
-    def log_scores_at(self, xh: torch.Tensor, y: torch.Tensor, timings: dict | None = None) -> torch.Tensor:
+    def log_scores_at(self, xh: torch.Tensor, y: torch.Tensor, timings: dict | None = None,
+                      index: torch.Tensor | None = None) -> torch.Tensor:
         """As :meth:`log_scores`, with the history given by its points ``xh`` ``(B, t, d)``
-        (unit cube; zero-padded here to ``d_max``) instead of candidate indices. If ``timings`` is
-        a dict, the seconds spent encoding the history and on the candidate path are added to it
-        (keys ``"encode"``, ``"candidates"``)."""
+        (unit cube; zero-padded here to ``d_max``) instead of candidate indices (``index``, if
+        known, keeps them out of a shortlist). If ``timings`` is a dict, the seconds spent encoding
+        the history, on the candidate path and (cascade) on the first stage are added to it (keys
+        ``"encode"``, ``"candidates"``, ``"screen"``)."""
         dev = self.x.device
         xh = torch.as_tensor(xh, dtype=self.x.dtype, device=dev)
         if xh.shape[-1] < self.x.shape[-1]:
-            xh = torch.nn.functional.pad(xh, (0, self.x.shape[-1] - xh.shape[-1]))
+            xh = F.pad(xh, (0, self.x.shape[-1] - xh.shape[-1]))
         y = torch.as_tensor(y, device=dev)
         y = y.to(torch.float64) if y.is_floating_point() else y.double()
         if y.shape != xh.shape[:2]:
             raise InputError(f"Need a history of equal lengths, got points {tuple(xh.shape)} and values {tuple(y.shape)}")
         valid = torch.ones(y.shape, dtype=torch.bool, device=dev)
         out = torch.full(self.x.shape[:2], math.nan, device=dev)  # any entry left unscored fails the finite check
+        m = self.model
         with intra_op_threads(self.threads), torch.inference_mode():
             t0 = time.perf_counter()
-            memory, key_mask = self.model.encode_history(xh, y, valid, self.d)
+            memory, key_mask = m.encode_history(xh, y, valid, self.d, self.cat)
             t1 = time.perf_counter()
-            for s in range(0, self.n, self.chunk):
-                sl = slice(s, s + self.chunk)
-                logits = self.model.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d)
-                out[:, sl] = self.model.log_policy(logits, self.acquisition)
+            if self.c is None:
+                for s in range(0, self.n, self.chunk):
+                    sl = slice(s, s + self.chunk)
+                    logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
+                    out[:, sl] = m.log_policy(logits, self.acquisition)
+                t2 = t1
+            else:
+                for s in range(0, self.n, self.chunk):
+                    sl = slice(s, s + self.chunk)
+                    logits = m.score_screen(self.c[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
+                    out[:, sl] = m.log_policy(logits, self.acquisition)
+                first = out if index is None else out.scatter(1, torch.as_tensor(index, device=dev), -math.inf)
+                top = torch.topk(first, self.shortlist, dim=1).indices  # (B, K)
+                t2 = time.perf_counter()
+                pick = lambda v: torch.gather(v, 1, top.unsqueeze(-1).expand(-1, -1, v.shape[-1]))
+                logits = m.score(pick(self.q), pick(self.x), memory, key_mask, xh, self.d, self.cat)
+                full = m.log_policy(logits, self.acquisition)  # (B, K)
+                # the rest: at least 30 nats below the shortlist, in the first stage's order
+                shift = first.amax(1, keepdim=True) - full.amin(1, keepdim=True) + 30.0
+                out = (out - shift).scatter(1, top, full)
         if timings is not None:
             timings["encode"] = timings.get("encode", 0.0) + t1 - t0
-            timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t1
+            if self.c is not None:
+                timings["screen"] = timings.get("screen", 0.0) + t2 - t1
+            timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t2
         return out
 
 

@@ -42,10 +42,12 @@ __all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value
            "VALUE_FEATURES", "ACQUISITIONS"]
 
 SCORE_RULES = ("logsigmoid", "logit")
-VALUE_FEATURES = ("z", "z+rank")
+VALUE_FEATURES = ("z", "z+rank", "rank")
 ACQUISITIONS = ("pi", "ei")
 EI_OUTPUTS = ("softplus", "log")  # what the model's scores rank by: probability or expected improvement
-N_HIST_FEATURES = {"z": 4, "z+rank": 5}  # z, z - z_min, is_best, log(1 + t) [, normal score of the rank]
+# "z": z, z - z_min, is_best, log(1 + t); "z+rank": also the normal score of the rank;
+# "rank": the same four with the normal score of the rank in place of z (a function of the ranks only)
+N_HIST_FEATURES = {"z": 4, "z+rank": 5, "rank": 4}
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,16 @@ class ModelConfig:
             paper's softmax objective.
         value_features: ``"z"`` (standardised values, gap to the incumbent, incumbent flag,
             history size) or ``"z+rank"`` (also the normal score of each value's rank,
-            which a monotone transform of ``y`` leaves unchanged).
+            which a monotone transform of ``y`` leaves unchanged) or ``"rank"`` (the four
+            features computed from the normal scores of the ranks instead of ``z``: a function of
+            the ranks only, so decisions are invariant to every increasing transform of ``y``,
+            as in Gaussian-copula BO).
+        categorical: the model reads a per-dimension categorical flag; along a flagged
+            dimension the distance bias counts a mismatch of levels (0 or 1, as a continuous
+            dimension's largest squared distance) instead of the squared coordinate difference.
+        screen: the model has a first-stage scorer (:class:`Screen`): a narrow
+            distance-attention reader of the encoded history that scores a candidate in a few
+            thousand multiply-adds, trained on the same targets, for cascades over large sets.
         ei_head: the second output estimates expected improvement (dense objective only).
         ei_output: how that output maps to EI: ``"softplus"`` (``EI = softplus(o)``, trained by
             squared error on the improvement) or ``"log"`` (``EI = exp(o)``: ``o`` is log EI,
@@ -85,6 +96,8 @@ class ModelConfig:
     ei_head: bool = False
     ei_output: str = "softplus"
     acquisition: str = "pi"
+    categorical: bool = False
+    screen: bool = False
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
@@ -123,7 +136,8 @@ def history_features(y: torch.Tensor, valid: torch.Tensor, kind: str = "z") -> t
         kind: one of :data:`VALUE_FEATURES`.
 
     Returns:
-        ``(S, T, 4 or 5)`` float32 features: z, z - min z, 1[z == min z], log(1 + t)[, rank score].
+        ``(S, T, 4 or 5)`` float32 features: z, z - min z, 1[z == min z], log(1 + t)[, rank score]
+        (``"rank"``: the normal score in place of z in the first three).
     """
     z64 = standardize(y, valid)[0]
     v = valid.float()
@@ -133,15 +147,21 @@ def history_features(y: torch.Tensor, valid: torch.Tensor, kind: str = "z") -> t
     is_best = (gap <= 0).float()
     z = z64.float()
     logt = torch.log1p(n).expand_as(z) / math.log(101.0)
-    feats = [z, gap, is_best, logt]
+    if kind == "z":
+        return torch.stack([z, gap, is_best, logt], dim=-1) * v.unsqueeze(-1)
+    # rank with ties averaged: count of smaller plus half the equal ones (O(T^2), T <= a few hundred)
+    key = torch.where(valid, z64, math.inf)
+    less = (key.unsqueeze(2) > key.unsqueeze(1)).to(torch.float64)  # (S, T, T): key_j < key_i
+    equal = (key.unsqueeze(2) == key.unsqueeze(1)).to(torch.float64)
+    rank = (less * valid.unsqueeze(1)).sum(2) + 0.5 * (equal * valid.unsqueeze(1)).sum(2)  # in (0, t)
+    p = (rank / n.to(torch.float64)).clamp(1e-6, 1 - 1e-6)
+    score = math.sqrt(2.0) * torch.erfinv(2 * p - 1)  # (S, T) float64 normal scores
     if kind == "z+rank":
-        key = torch.where(valid, z64, math.inf)
-        # rank with ties averaged: count of smaller plus half the equal ones (O(T^2), T <= a few hundred)
-        less = (key.unsqueeze(2) > key.unsqueeze(1)).to(torch.float64)  # (S, T, T): key_j < key_i
-        equal = (key.unsqueeze(2) == key.unsqueeze(1)).to(torch.float64)
-        rank = (less * valid.unsqueeze(1)).sum(2) + 0.5 * (equal * valid.unsqueeze(1)).sum(2)  # in (0, t)
-        p = (rank / n.to(torch.float64)).clamp(1e-6, 1 - 1e-6)
-        feats.append((math.sqrt(2.0) * torch.erfinv(2 * p - 1)).float())
+        feats = [z, gap, is_best, logt, score.float()]
+    else:  # "rank": every value feature from the normal scores, none from the values themselves
+        smin = torch.where(valid, score, math.inf).min(1, keepdim=True).values
+        sgap = score - smin
+        feats = [score.float(), sgap.float(), (sgap <= 0).float(), logt]
     return torch.stack(feats, dim=-1) * v.unsqueeze(-1)
 
 
@@ -178,11 +198,13 @@ class DistanceAttention(nn.Module):
         self.raw_scale = nn.Parameter(init + torch.log(-torch.expm1(-init)))  # softplus^-1, overflow-safe
 
     def forward(self, xq: torch.Tensor, xkv: torch.Tensor, uq: torch.Tensor, uk: torch.Tensor,
-                key_mask: torch.Tensor | None) -> torch.Tensor:
+                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None = None) -> torch.Tensor:
         """Args:
             xq: ``(S, Q, w)`` queries; xkv: ``(S, K, w)`` keys/values, null token first;
             uq: ``(S, Q, D)`` query positions / sqrt(d); uk: ``(S, K-1, D)`` key positions / sqrt(d);
-            key_mask: ``(S, 1, 1, K)`` additive mask (0 valid, -inf padding) or None.
+            key_mask: ``(S, 1, 1, K)`` additive mask (0 valid, -inf padding) or None;
+            mismatch: ``(S, 1, Q, K-1)`` categorical mismatches / d (the categorical part of the
+            squared distance), or None when no dimension is categorical.
 
         Returns:
             ``(S, Q, w)``.
@@ -205,6 +227,8 @@ class DistanceAttention(nn.Module):
         k_null[..., -1] = 1.0
         k_aug = torch.cat([k, torch.cat([k_null, k_pos], dim=2)], -1)  # (S, h, K, dh + D + 2)
         logits = q_aug @ k_aug.transpose(-1, -2)  # (S, h, Q, K)
+        if mismatch is not None:  # the null key has no position: no mismatch
+            logits = logits - s * F.pad(mismatch, (1, 0))
         if key_mask is not None:
             logits = logits + key_mask
         out = torch.softmax(logits, dim=-1) @ v  # (S, h, Q, dh)
@@ -219,39 +243,141 @@ class Block(nn.Module):
         self.ln_m = nn.LayerNorm(cfg.width)
         self.mlp = MLP(cfg.width, cfg.mlp_ratio * cfg.width)
 
-    def forward(self, x, mem, uq, uk, key_mask):
+    def forward(self, x, mem, uq, uk, key_mask, mismatch=None):
         xn = self.ln_q(x)
-        x = x + self.attn(xn, xn if mem is None else mem, uq, uk, key_mask)
+        x = x + self.attn(xn, xn if mem is None else mem, uq, uk, key_mask, mismatch)
         return x + self.mlp(self.ln_m(x))
 
 
-def _scaled(x: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
-    """Positions divided by sqrt(d), so that squared distances are per-dimension averages."""
-    return x * d.float().rsqrt().view(-1, 1, 1)
+def _positions(x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor:
+    """Positions for the distance bias: continuous coordinates divided by sqrt(d), so that
+    squared distances are per-dimension averages; categorical dimensions (``cat``) are zeroed
+    (their part of the distance is :func:`_mismatch`). Columns beyond the largest active ``d``
+    are zero in every row, so they are dropped (an exact saving).
+
+    Args:
+        x: ``(S, M, D)``; d: ``(S,)``; cat: ``(S, D)`` bool or None.
+
+    Returns:
+        ``(S, M, max(d))``.
+    """
+    u = x if cat is None else x.masked_fill(cat.unsqueeze(1), 0.0)
+    return u[..., : int(d.max())] * d.float().rsqrt().view(-1, 1, 1)
+
+
+def _mismatch(xq: torch.Tensor, xk: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor | None:
+    """Categorical part of the squared distance: the number of categorical dimensions whose
+    levels differ, divided by d.
+
+    Args:
+        xq: ``(S, Q, D)``; xk: ``(S, K, D)``; d: ``(S,)``; cat: ``(S, D)`` bool or None.
+
+    Returns:
+        ``(S, 1, Q, K)`` float32, or None when no dimension of any row is categorical.
+    """
+    if cat is None or not bool(cat.any()):
+        return None
+    rows = cat.any(1).nonzero().squeeze(1)  # only the rows with a categorical dimension
+    c, xq_r, xk_r = cat[rows], xq[rows], xk[rows]
+    w = c.float() / d[rows].float().unsqueeze(1)  # (R, D): a mismatch's share of the squared distance
+    part = torch.zeros(len(rows), xq.shape[1], xk.shape[1], device=xq.device)
+    for j in c.any(0).nonzero().squeeze(1).tolist():  # one (R, Q, K) pass per dimension some row flags
+        part += (xq_r[..., j].unsqueeze(2) != xk_r[..., j].unsqueeze(1)) * w[:, j].view(-1, 1, 1)
+    if len(rows) == cat.shape[0]:
+        return part.unsqueeze(1)
+    out = torch.zeros(cat.shape[0], xq.shape[1], xk.shape[1], device=xq.device)
+    return out.index_copy(0, rows, part).unsqueeze(1)
+
+
+class Screen(nn.Module):
+    """First-stage scorer for cascades: distance attention with no query content.
+
+    Each encoded history token gives, per head, a logit bias ``b`` and a small value vector;
+    a candidate attends with logits ``b_j - s_h ||u - u_j||^2`` (the null token: ``b_0``), and
+    an MLP of the attended values and the candidate's own (cached) features gives the same two
+    outputs as the full model. Per candidate this costs about ``K (D + 2 + dv) h`` multiply-adds
+    for ``K`` history tokens, a few per cent of the full candidate path.
+    """
+
+    def __init__(self, width: int, heads: int = 4, dv: int = 4, hidden: int = 32):
+        super().__init__()
+        self.heads, self.dv = heads, dv
+        self.key = nn.Linear(width, heads * (1 + dv))
+        self.cand = nn.Linear(width, hidden)
+        self.mlp = nn.Sequential(nn.Linear(heads * dv + hidden, hidden), nn.ReLU(), nn.Linear(hidden, 2))
+        init = torch.logspace(math.log10(2.0), math.log10(200.0), heads)
+        self.raw_scale = nn.Parameter(init + torch.log(-torch.expm1(-init)))
+
+    def forward(self, c: torch.Tensor, uc: torch.Tensor, memory: torch.Tensor, uh: torch.Tensor,
+                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None) -> torch.Tensor:
+        """Args:
+            c: ``(S, Q, hidden)`` ``self.cand`` of the candidate embeddings (history-independent);
+            uc: ``(S, Q, D)`` candidate positions; memory: ``(S, K, w)`` encoded history, null first;
+            uh: ``(S, K-1, D)`` history positions; key_mask: ``(S, 1, 1, K)`` or None;
+            mismatch: ``(S, 1, Q, K-1)`` or None.
+
+        Returns:
+            ``(S, Q, 2)`` outputs, read like :meth:`ICEEModel.score`'s.
+        """
+        S, Q, _ = uc.shape
+        K = memory.shape[1]
+        h, dv = self.heads, self.dv
+        s = F.softplus(self.raw_scale).view(1, h, 1, 1)
+        kb = self.key(memory).view(S, K, h, 1 + dv).transpose(1, 2)  # (S, h, K, 1 + dv)
+        bias, v = kb[..., :1], kb[..., 1:]  # (S, h, K, 1), (S, h, K, dv)
+        # logits b_j - s|u - u_j|^2 less the common -s|u|^2, as one product of augmented vectors (see
+        # DistanceAttention): query [2s u, 1, s|u|^2], key [u_j, b_j - s|u_j|^2, 0], null key [0, b_0, 1]
+        uc2 = uc.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, Q, 1)
+        q_aug = torch.cat([(2 * s) * uc.unsqueeze(1), torch.ones_like(uc2).expand(S, h, Q, 1), s * uc2], -1)
+        uh2 = uh.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, K-1, 1)
+        k_pos = torch.cat([uh.unsqueeze(1).expand(S, h, K - 1, -1), bias[:, :, 1:] - s * uh2,
+                           torch.zeros_like(uh2).expand(S, h, K - 1, 1)], -1)
+        k_null = torch.cat([torch.zeros(S, h, 1, uh.shape[-1], dtype=uh.dtype, device=uh.device), bias[:, :, :1],
+                            torch.ones(S, h, 1, 1, dtype=uh.dtype, device=uh.device)], -1)
+        logits = q_aug @ torch.cat([k_null, k_pos], 2).transpose(-1, -2)  # (S, h, Q, K), up to -s|u|^2 per query
+        if mismatch is not None:
+            logits = logits - s * F.pad(mismatch, (1, 0))
+        if key_mask is not None:
+            logits = logits + key_mask
+        out = (torch.softmax(logits, dim=-1) @ v).transpose(1, 2).reshape(S, Q, h * dv)  # (S, Q, h dv)
+        return self.mlp(torch.cat([out, c], -1))
 
 
 class ICEEModel(nn.Module):
-    """ICEE policy network. See the module docstring for the architecture."""
+    """ICEE policy network. See the module docstring for the architecture.
+
+    Every method takes ``cat``, an ``(S, d_max)`` bool flag of categorical dimensions (None: none),
+    used by models with ``cfg.categorical``.
+    """
 
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
         w, D = cfg.width, cfg.d_max
-        self.cand_embed = nn.Sequential(nn.Linear(2 * D, w), nn.ReLU(), nn.Linear(w, w))
-        self.hist_embed = nn.Sequential(nn.Linear(2 * D + N_HIST_FEATURES[cfg.value_features], w), nn.ReLU(), nn.Linear(w, w))
+        n_in = (3 if cfg.categorical else 2) * D  # coordinates, active-dimension mask[, categorical flag]
+        self.cand_embed = nn.Sequential(nn.Linear(n_in, w), nn.ReLU(), nn.Linear(w, w))
+        self.hist_embed = nn.Sequential(nn.Linear(n_in + N_HIST_FEATURES[cfg.value_features], w), nn.ReLU(), nn.Linear(w, w))
         self.null = nn.Parameter(torch.zeros(1, 1, w))
         self.hist_blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.history_layers))
         self.ln_mem = nn.LayerNorm(w)
         self.cand_blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.candidate_layers))
         self.ln_out = nn.LayerNorm(w)
         self.head = nn.Linear(w, 2)
+        self.screen = Screen(w) if cfg.screen else None
 
-    def _dim_mask(self, d: torch.Tensor, n: int) -> torch.Tensor:
-        # (S,) -> (S, n, D) indicator of active dimensions
-        m = (torch.arange(self.cfg.d_max, device=d.device).unsqueeze(0) < d.unsqueeze(1)).float()
-        return m.unsqueeze(1).expand(-1, n, -1)
+    def _inputs(self, x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor:
+        # (S, n, D) coordinates -> (S, n, 2D or 3D) with the active-dimension mask [and categorical flags]
+        S, n, D = x.shape
+        m = (torch.arange(D, device=d.device).unsqueeze(0) < d.unsqueeze(1)).to(x.dtype)  # (S, D)
+        parts = [x, m.unsqueeze(1).expand(S, n, D)]
+        if self.cfg.categorical:
+            flag = torch.zeros(S, D, dtype=x.dtype, device=x.device) if cat is None else cat.to(x.dtype)
+            parts.append(flag.unsqueeze(1).expand(S, n, D))
+        elif cat is not None and bool(cat.any()):
+            raise ConfigError("This model has no categorical inputs (cfg.categorical is False)")
+        return torch.cat(parts, dim=-1)
 
-    def embed_candidates(self, x: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+    def embed_candidates(self, x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None) -> torch.Tensor:
         """History-independent candidate states.
 
         Args:
@@ -261,9 +387,10 @@ class ICEEModel(nn.Module):
         Returns:
             ``(S, N, width)``.
         """
-        return self.cand_embed(torch.cat([x, self._dim_mask(d, x.shape[1])], dim=-1))
+        return self.cand_embed(self._inputs(x, d, cat))
 
-    def encode_history(self, xh: torch.Tensor, yh: torch.Tensor, valid: torch.Tensor, d: torch.Tensor):
+    def encode_history(self, xh: torch.Tensor, yh: torch.Tensor, valid: torch.Tensor, d: torch.Tensor,
+                       cat: torch.Tensor | None = None):
         """Encode the history as a set.
 
         Args:
@@ -275,19 +402,22 @@ class ICEEModel(nn.Module):
             ``(S, 1, 1, T+1)``, or None when every entry is valid.
         """
         S, T, _ = xh.shape
-        tok = self.hist_embed(torch.cat([xh, self._dim_mask(d, T), history_features(yh, valid, self.cfg.value_features)], dim=-1))
+        tok = self.hist_embed(torch.cat([self._inputs(xh, d, cat), history_features(yh, valid, self.cfg.value_features)], dim=-1))
         tok = torch.cat([self.null.expand(S, 1, -1), tok], dim=1)  # (S, T+1, w)
         key_mask = None
         if not bool(valid.all()):
             key_mask = F.pad(torch.where(valid, 0.0, -math.inf), (1, 0)).view(S, 1, 1, T + 1)
-        uh = _scaled(xh, d)
+        uh = _positions(xh, d, cat)
         uq = F.pad(uh, (0, 0, 1, 0))  # the null token, as a query, has no position: it sits at the origin
+        mm = _mismatch(xh, xh, d, cat)
+        if mm is not None:
+            mm = F.pad(mm, (0, 0, 1, 0))  # (S, 1, T+1, T): the null query has no mismatch either
         for blk in self.hist_blocks:
-            tok = blk(tok, None, uq, uh, key_mask)
+            tok = blk(tok, None, uq, uh, key_mask, mm)
         return self.ln_mem(tok), key_mask
 
     def score(self, q: torch.Tensor, xc: torch.Tensor, memory: torch.Tensor, key_mask: torch.Tensor | None,
-              xh: torch.Tensor, d: torch.Tensor) -> torch.Tensor:
+              xh: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None) -> torch.Tensor:
         """Logits of every candidate given the encoded history.
 
         Args:
@@ -297,10 +427,26 @@ class ICEEModel(nn.Module):
         Returns:
             ``(S, Q, 2)`` logits for ``c = 1`` and ``c = 0``.
         """
-        uc, uh = _scaled(xc, d), _scaled(xh, d)
+        uc, uh = _positions(xc, d, cat), _positions(xh, d, cat)
+        mm = _mismatch(xc, xh, d, cat)
         for blk in self.cand_blocks:
-            q = blk(q, memory, uc, uh, key_mask)
+            q = blk(q, memory, uc, uh, key_mask, mm)
         return self.head(self.ln_out(q))
+
+    def screen_features(self, q: torch.Tensor) -> torch.Tensor:
+        """``(S, N, width)`` candidate embeddings -> ``(S, N, hidden)`` inputs of :meth:`score_screen`
+        (history-independent: computed once per campaign)."""
+        if self.screen is None:
+            raise ConfigError("This model has no first-stage scorer (cfg.screen is False)")
+        return self.screen.cand(q)
+
+    def score_screen(self, c: torch.Tensor, xc: torch.Tensor, memory: torch.Tensor, key_mask: torch.Tensor | None,
+                     xh: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None) -> torch.Tensor:
+        """First-stage outputs ``(S, Q, 2)`` (read by :meth:`log_policy` like :meth:`score`'s), from
+        :meth:`screen_features` ``c`` and the same history encoding."""
+        if self.screen is None:
+            raise ConfigError("This model has no first-stage scorer (cfg.screen is False)")
+        return self.screen(c, _positions(xc, d, cat), memory, _positions(xh, d, cat), key_mask, _mismatch(xc, xh, d, cat))
 
     def log_policy(self, logits: torch.Tensor, acquisition: str = "pi") -> torch.Tensor:
         """Log-scores to rank (greedy) or sample (``p ∝ exp``) candidates, from :meth:`score`'s output.

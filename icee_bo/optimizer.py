@@ -324,6 +324,9 @@ class Optimizer(MinimizeMixin):
             :data:`~icee_bo.decision.THREADS_LARGE_N` candidates, where more threads only add
             overhead and suffer most from contention, torch's thread count above), an integer, or None
             (leave torch's setting alone).
+        shortlist: the cascade (:class:`~icee_bo.decision.CandidateScorer`): None scores every
+            candidate with the full model; an integer K scores all with the model's first stage
+            and the best K with the full model (models with a first-stage scorer only).
 
     Example:
         >>> from icee_bo import Optimizer
@@ -333,7 +336,8 @@ class Optimizer(MinimizeMixin):
     """
 
     def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,
-                 batch: str = "sample", device: str = "cpu", chunk: int = 16384, threads: int | str | None = "auto"):
+                 batch: str = "sample", device: str = "cpu", chunk: int = 16384, threads: int | str | None = "auto",
+                 shortlist: int | None = None):
         if mode not in MODES:
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         if batch not in BATCH_SCHEMES:
@@ -343,7 +347,8 @@ class Optimizer(MinimizeMixin):
         self.model = model if isinstance(model, ICEEModel) else load_model(model, device=device)
         self.model = self.model.to(device).eval()
         acquisition = self.model.cfg.acquisition if acquisition is None else acquisition
-        self.chunk, self.acquisition, self.threads = check_scoring_settings(self.model.cfg, chunk, acquisition, threads)
+        self.chunk, self.acquisition, self.threads, self.shortlist = check_scoring_settings(
+            self.model.cfg, chunk, acquisition, threads, shortlist)
         self.mode, self.batch = mode, batch
         self.d_max = self.model.cfg.d_max
 
@@ -356,11 +361,14 @@ class Optimizer(MinimizeMixin):
         """An optimiser with the model saved in ``folder`` (e.g. ``runs/my_model`` or ``runs/my_model/best``)."""
         return cls(model=str(folder), **kwargs)
 
-    def prepare(self, X: np.ndarray) -> CandidateScorer:
-        """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube. Returns the campaign's state."""
+    def prepare(self, X: np.ndarray, cat=None) -> CandidateScorer:
+        """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube, ``cat`` ``(d,)`` bool flags of
+        categorical columns (None: none). Returns the campaign's state."""
         p = next(self.model.parameters())
         return CandidateScorer(self.model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0),
-                               chunk=self.chunk, acquisition=self.acquisition, threads=self.threads)
+                               chunk=self.chunk, acquisition=self.acquisition, threads=self.threads,
+                               cat=None if cat is None else torch.as_tensor(np.asarray(cat, dtype=bool)),
+                               shortlist=self.shortlist)
 
     def log_scores(self, state: CandidateScorer, index: np.ndarray, y: np.ndarray) -> torch.Tensor:
         """``(N,)`` log-scores of every candidate (``log p(a | c=1, H)`` up to a constant, or ``log EI``)."""

@@ -41,6 +41,7 @@ from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
 from icee_bo.decision import CandidateScorer, choose
 from icee_bo.errors import TrainingError
 from icee_bo.model import ICEEModel
+from icee_bo.warm_start import warm_start
 from icee_bo.priors import GPPrior, TaskBatch
 from icee_bo.errors import InputError
 
@@ -51,31 +52,44 @@ RESUMABLE_CHANGES = ("steps", "val_every", "checkpoint_every_s")  # keys --resum
 METRICS = "metrics.jsonl"
 
 
+def _dense_loss(model: ICEEModel, logits: torch.Tensor, batch: Batch, cfg: TrainConfig, denom: int) -> torch.Tensor:
+    """The dense objective of outputs ``logits`` ``(S, Q, 2)`` (the full model's or the first stage's)."""
+    Q = batch.target.shape[1]
+    bce = F.binary_cross_entropy_with_logits(logits[..., 0], batch.target, reduction="none")
+    loss = (bce * batch.q_valid).sum() / (denom * Q)
+    if model.cfg.ei_head:  # weighted squared error of the EI estimate (module docstring of icee_bo.data)
+        err = (model.expected_improvement(logits) - batch.improvement).square() * batch.imp_weight.unsqueeze(1)
+        if model.cfg.ei_output == "log":
+            # exact EI targets: Huber error of log EI (quadratic within 1 nat, linear beyond), the
+            # target clamped 12 nats below the sequence's best (the order of hopeless candidates
+            # does not matter); sampled targets stay in EI units
+            log_t = torch.log(batch.improvement.clamp_min(1e-30))
+            top = torch.where(batch.q_valid, log_t, -math.inf).amax(1, keepdim=True)
+            log_t = torch.maximum(log_t, top - 12.0)
+            log_err = F.smooth_l1_loss(logits[..., 1], log_t, reduction="none", beta=1.0)
+            err = torch.where(batch.exact.unsqueeze(1), log_err, err)
+        loss = loss + cfg.ei_weight * (err * batch.q_valid).sum() / (denom * Q)
+    return loss
+
+
 def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> torch.Tensor:
     """Sum of the objective over ``batch``'s rows divided by ``denom`` rows.
 
     Dividing by the global number of rows (rather than this shard's) makes the average of
-    data-parallel shards' gradients equal to the single-process gradient.
+    data-parallel shards' gradients equal to the single-process gradient. A model with a
+    first-stage scorer (``cfg.model.screen``) adds the same objective of its outputs, computed
+    on a detached history encoding and candidate embedding, so the full model's gradient is
+    unchanged by it.
     """
-    memory, key_mask = model.encode_history(batch.xh, batch.yh, batch.valid, batch.d)
-    q = model.embed_candidates(batch.xq, batch.d)
-    logits = model.score(q, batch.xq, memory, key_mask, batch.xh, batch.d)  # (S, Q, 2)
+    memory, key_mask = model.encode_history(batch.xh, batch.yh, batch.valid, batch.d, batch.cat)
+    q = model.embed_candidates(batch.xq, batch.d, batch.cat)
+    logits = model.score(q, batch.xq, memory, key_mask, batch.xh, batch.d, batch.cat)  # (S, Q, 2)
     if cfg.objective == "dense":
-        Q = batch.target.shape[1]
-        bce = F.binary_cross_entropy_with_logits(logits[..., 0], batch.target, reduction="none")
-        loss = (bce * batch.q_valid).sum() / (denom * Q)
-        if model.cfg.ei_head:  # weighted squared error of the EI estimate (module docstring of icee_bo.data)
-            err = (model.expected_improvement(logits) - batch.improvement).square() * batch.imp_weight.unsqueeze(1)
-            if model.cfg.ei_output == "log":
-                # exact EI targets: Huber error of log EI (quadratic within 1 nat, linear beyond), the
-                # target clamped 12 nats below the sequence's best (the order of hopeless candidates
-                # does not matter); sampled targets stay in EI units
-                log_t = torch.log(batch.improvement.clamp_min(1e-30))
-                top = torch.where(batch.q_valid, log_t, -math.inf).amax(1, keepdim=True)
-                log_t = torch.maximum(log_t, top - 12.0)
-                log_err = F.smooth_l1_loss(logits[..., 1], log_t, reduction="none", beta=1.0)
-                err = torch.where(batch.exact.unsqueeze(1), log_err, err)
-            loss = loss + cfg.ei_weight * (err * batch.q_valid).sum() / (denom * Q)
+        loss = _dense_loss(model, logits, batch, cfg, denom)
+        if model.screen is not None:
+            first = model.score_screen(model.screen_features(q.detach()), batch.xq, memory.detach(), key_mask,
+                                       batch.xh, batch.d, batch.cat)
+            loss = loss + _dense_loss(model, first, batch, cfg, denom)
         return loss
     # sparse: logits[..., 0] for c=1, logits[..., 1] for c=0
     lg = torch.where(batch.c.view(-1, 1) == 1, logits[..., 0], logits[..., 1]).masked_fill(~batch.q_valid, -math.inf)
@@ -106,7 +120,7 @@ def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | No
         tasks = sampler(cfg.val_tasks, cfg.val_n, gen)
     n = tasks.x.shape[1]
     B = tasks.x.shape[0]
-    scorer = CandidateScorer(model, tasks.x, d=tasks.d, acquisition=acquisition)
+    scorer = CandidateScorer(model, tasks.x, d=tasks.d, acquisition=acquisition, cat=tasks.cat)
     first = torch.randint(0, n, (B, 1), generator=gen)
     index = first
     excluded = torch.zeros(B, n, dtype=torch.bool).scatter_(1, first, True)
@@ -218,7 +232,12 @@ def train(
                                 "or choose another folder")
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(cfg.seed)
-            model = ICEEModel(cfg.model).to(dev).train()
+            model = ICEEModel(cfg.model)
+        if cfg.init_from:
+            fresh = warm_start(model, load_model(cfg.init_from))
+            if rank == 0 and progress:
+                print(f"warm start from {cfg.init_from}; fresh tensors: {fresh}")
+        model = model.to(dev).train()
         state = None
     net = _Objective(model, cfg)
     if world > 1:

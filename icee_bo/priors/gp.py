@@ -61,9 +61,17 @@ class GPPriorConfig:
             second with a 4x shorter lengthscale and a 0.1-0.5x output scale (structure at
             two scales); ``exact`` is False for it.
 
+        categorical_prob: in the ``"table"`` design, each grid dimension is categorical with
+            this probability: its levels (codes ``k / (L - 1)``) have no order, and the kernel
+            sees only whether two levels match (a mismatch adds ``1 / lengthscale^2`` to the
+            squared distance: the overlap kernel inside the RBF/Matérn form). ``TaskBatch.cat``
+            flags these dimensions; their posterior stays exact.
+        d_skew: dimensions are drawn with probability proportional to ``d^-d_skew`` over
+            ``d_min..d_max`` (0: uniform), so a wide range keeps enough low-dimensional tasks.
+
     The ``"table"`` design looks like an HPO table: each dimension is, with probability
-    0.6, an ordinal grid of 2-8 evenly spaced levels, else continuous; rows repeat
-    coordinates along every ordinal dimension.
+    0.6, a grid of 2-8 evenly spaced levels (ordinal, or categorical, see above), else
+    continuous; rows repeat coordinates along every grid dimension.
     """
 
     d_min: int = 1
@@ -83,6 +91,8 @@ class GPPriorConfig:
     input_warp_strength: float = 3.0
     heavy_noise_prob: float = 0.0
     sum_kernel_prob: float = 0.0
+    categorical_prob: float = 0.0
+    d_skew: float = 0.0
 
     def __post_init__(self) -> None:
         if not 1 <= self.d_min <= self.d_max <= self.pad_to:
@@ -106,7 +116,9 @@ class GPPriorConfig:
         for name in ("warp_strength", "input_warp_strength"):
             if not getattr(self, name) >= 1.0:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("irrelevant_prob", "input_warp_prob", "heavy_noise_prob", "sum_kernel_prob"):
+        if not (math.isfinite(self.d_skew) and self.d_skew >= 0):
+            raise ConfigError(f"d_skew must be a finite number >= 0, got {self.d_skew}")
+        for name in ("irrelevant_prob", "input_warp_prob", "heavy_noise_prob", "sum_kernel_prob", "categorical_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.lengthscale_spread < 1.0:
@@ -132,6 +144,8 @@ class TaskBatch:
             is known in closed form.
         latent: ``(B, N, pad_to)`` float32 coordinates the kernel was evaluated on (``x``
             after the input warp), or None when they equal ``x``.
+        cat: ``(B, pad_to)`` bool flags of categorical dimensions (compared by match/mismatch),
+            or None when no dimension is.
     """
 
     x: torch.Tensor
@@ -144,6 +158,7 @@ class TaskBatch:
     kernel: torch.Tensor
     exact: torch.Tensor
     latent: torch.Tensor | None = None
+    cat: torch.Tensor | None = None
 
     @staticmethod
     def concat(parts: list["TaskBatch"]) -> "TaskBatch":
@@ -154,6 +169,9 @@ class TaskBatch:
                 return None
             if name == "latent":  # a part without an input warp: its latent coordinates are x
                 vals = [p.x if v is None else v for p, v in zip(parts, vals)]
+            if name == "cat":  # a part without categorical dimensions: all False
+                vals = [torch.zeros(p.x.shape[0], p.x.shape[2], dtype=torch.bool) if v is None else v
+                        for p, v in zip(parts, vals)]
             return torch.cat(vals)
         return TaskBatch(**{f.name: cat(f.name) for f in dataclasses.fields(TaskBatch)})
 
@@ -164,19 +182,30 @@ def _log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Ten
 
 
 def kernel_matrix(
-    x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor, kernel: torch.Tensor
+    x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor, kernel: torch.Tensor,
+    cat: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Batched stationary kernel.
 
     Args:
         x1: ``(B, N, D)``; x2: ``(B, M, D)``; lengthscale: ``(B, D)``;
-        outputscale: ``(B,)``; kernel: ``(B,)`` index into :data:`KERNELS`.
+        outputscale: ``(B,)``; kernel: ``(B,)`` index into :data:`KERNELS`;
+        cat: ``(B, D)`` bool categorical dimensions (a level mismatch adds ``1 / lengthscale^2``
+            to the squared distance), or None.
 
     Returns:
         ``(B, N, M)`` float64 kernel matrices.
     """
     ls = lengthscale.to(torch.float64).unsqueeze(1)  # (B, 1, D)
-    r2 = torch.cdist(x1.to(torch.float64) / ls, x2.to(torch.float64) / ls).square_()  # (B, N, M)
+    x1, x2 = x1.to(torch.float64), x2.to(torch.float64)
+    if cat is not None and bool(cat.any()):
+        keep = (~cat).unsqueeze(1).to(torch.float64)
+        r2 = torch.cdist(x1 * keep / ls, x2 * keep / ls).square_()
+        w = torch.where(cat, ls.squeeze(1).square().reciprocal(), 0.0)  # (B, D): a mismatch's weight
+        for j in cat.any(0).nonzero().squeeze(1).tolist():  # one (B, N, M) pass per categorical column
+            r2 += (x1[..., j].unsqueeze(2) != x2[..., j].unsqueeze(1)) * w[:, j].view(-1, 1, 1)
+    else:
+        r2 = torch.cdist(x1 / ls, x2 / ls).square_()  # (B, N, M)
     out = torch.empty_like(r2)
     rbf = kernel == 0
     if rbf.any():
@@ -222,22 +251,27 @@ def robust_cholesky(K: torch.Tensor, max_tries: int = 6) -> torch.Tensor:
     return L
 
 
-def _candidates(design: str, n: int, d: int, gen: torch.Generator) -> torch.Tensor:
+def _candidates(design: str, n: int, d: int, gen: torch.Generator,
+                categorical_prob: float = 0.0) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """``(n, d)`` candidates of one task and its ``(d,)`` categorical flags (None: none)."""
     if design == "uniform":
-        return torch.rand(n, d, generator=gen, dtype=torch.float64)
+        return torch.rand(n, d, generator=gen, dtype=torch.float64), None
     if design == "sobol":
         seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
-        return torch.quasirandom.SobolEngine(d, scramble=True, seed=seed).draw(n).to(torch.float64)
-    if design == "table":  # ordinal columns with few levels, mixed with continuous ones
+        return torch.quasirandom.SobolEngine(d, scramble=True, seed=seed).draw(n).to(torch.float64), None
+    if design == "table":  # columns with few levels, mixed with continuous ones
         u = torch.rand(n, d, generator=gen, dtype=torch.float64)
-        ordinal = torch.rand(d, generator=gen) < 0.6
+        grid = torch.rand(d, generator=gen) < 0.6
         levels = torch.randint(2, 9, (d,), generator=gen).to(torch.float64)
         snapped = torch.floor(u * levels) / (levels - 1)
-        return torch.where(ordinal, snapped, u)
+        cat = None
+        if categorical_prob > 0:  # draws nothing when off: old data streams are unchanged
+            cat = grid & (torch.rand(d, generator=gen) < categorical_prob)
+        return torch.where(grid, snapped, u), cat
     # grid: a random subset of the smallest lattice with at least n points
     m = max(2, math.ceil(n ** (1.0 / d)))
     cells = torch.randint(0, m, (n, d), generator=gen)
-    return cells.to(torch.float64) / (m - 1)
+    return cells.to(torch.float64) / (m - 1), None
 
 
 def monotone_warp(f: torch.Tensor, y: torch.Tensor, a: torch.Tensor, b: torch.Tensor):
@@ -281,13 +315,21 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     if batch_size < 1 or n < 1:
         raise ConfigError(f"Need batch_size >= 1 and n >= 1, got {batch_size=}, {n=}")
     B, D = batch_size, cfg.pad_to
-    d = torch.randint(cfg.d_min, cfg.d_max + 1, (B,), generator=gen)
+    if cfg.d_skew > 0:
+        dims = torch.arange(cfg.d_min, cfg.d_max + 1, dtype=torch.float64)
+        d = cfg.d_min + torch.multinomial(dims ** -cfg.d_skew, B, replacement=True, generator=gen)
+    else:
+        d = torch.randint(cfg.d_min, cfg.d_max + 1, (B,), generator=gen)
     kernel_names = torch.randint(0, len(cfg.kernels), (B,), generator=gen)
     kernel = torch.tensor([KERNELS.index(cfg.kernels[int(k)]) for k in kernel_names])
     design = torch.randint(0, len(cfg.designs), (B,), generator=gen)
     x = torch.zeros(B, n, D, dtype=torch.float64)
+    cat = torch.zeros(B, D, dtype=torch.bool)
     for b in range(B):
-        x[b, :, : int(d[b])] = _candidates(cfg.designs[int(design[b])], n, int(d[b]), gen)
+        xb, cb = _candidates(cfg.designs[int(design[b])], n, int(d[b]), gen, cfg.categorical_prob)
+        x[b, :, : int(d[b])] = xb
+        if cb is not None:
+            cat[b, : int(d[b])] = cb
     base = _log_uniform(*cfg.lengthscale_range, (B, 1), gen) * d.to(torch.float64).sqrt().unsqueeze(1)
     spread = _log_uniform(1.0 / cfg.lengthscale_spread, cfg.lengthscale_spread, (B, D), gen)
     active = torch.arange(D).unsqueeze(0) < d.unsqueeze(1)
@@ -304,9 +346,10 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         ia = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
         ib = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
         u = x.clamp(1e-9, 1 - 1e-9)
-        latent = torch.where(warp_dim & active.unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
+        latent = torch.where(warp_dim & (active & ~cat).unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
     xk = x if latent is None else latent
-    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel)
+    cat_or_none = cat if bool(cat.any()) else None
+    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel, cat_or_none)
     L = robust_cholesky(K)
     z = torch.randn(B, n, 1, generator=gen, dtype=torch.float64)
     f = (L @ z).squeeze(-1)
@@ -314,9 +357,12 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     if cfg.sum_kernel_prob > 0:
         two = torch.rand(B, generator=gen) < cfg.sum_kernel_prob
         scale2 = outputscale * (0.1 + 0.4 * torch.rand(B, generator=gen, dtype=torch.float64))
-        K2 = kernel_matrix(xk, xk, torch.where(active, lengthscale / 4, 1.0), scale2, kernel)
-        f2 = (robust_cholesky(K2) @ torch.randn(B, n, 1, generator=gen, dtype=torch.float64)).squeeze(-1)
-        f = torch.where(two.unsqueeze(1), f + f2, f)
+        z2 = torch.randn(B, n, 1, generator=gen, dtype=torch.float64)
+        rows = two.nonzero().squeeze(1)  # the second draw is computed only where it is used
+        if len(rows):
+            K2 = kernel_matrix(xk[rows], xk[rows], torch.where(active, lengthscale / 4, 1.0)[rows], scale2[rows],
+                               kernel[rows], None if cat_or_none is None else cat_or_none[rows])
+            f = f.index_add(0, rows, (robust_cholesky(K2) @ z2[rows]).squeeze(-1))
         exact &= ~two
     noisy = torch.rand(B, generator=gen) < cfg.noise_prob
     noise_std = torch.where(noisy, _log_uniform(*cfg.noise_range, (B,), gen) * outputscale.sqrt(), 0.0)
@@ -340,7 +386,7 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
         outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
-        latent=None if latent is None else latent.float(),
+        latent=None if latent is None else latent.float(), cat=cat_or_none,
     )
 
 
@@ -360,7 +406,7 @@ class GPPrior:
 
 def posterior_predictive(
     x_hist: torch.Tensor, y_hist: torch.Tensor, valid: torch.Tensor, x: torch.Tensor, lengthscale: torch.Tensor,
-    outputscale: torch.Tensor, kernel: torch.Tensor, noise_std: torch.Tensor,
+    outputscale: torch.Tensor, kernel: torch.Tensor, noise_std: torch.Tensor, cat: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Exact GP predictive mean and variance of the *observed* value at query points, batched.
 
@@ -371,7 +417,8 @@ def posterior_predictive(
     Args:
         x_hist: ``(S, T, D)``; y_hist: ``(S, T)``; valid: ``(S, T)`` bool;
         x: ``(S, Q, D)`` query points; lengthscale: ``(S, D)`` (inf for inactive dims);
-        outputscale, noise_std: ``(S,)``; kernel: ``(S,)`` index into :data:`KERNELS`.
+        outputscale, noise_std: ``(S,)``; kernel: ``(S,)`` index into :data:`KERNELS`;
+        cat: ``(S, D)`` bool categorical dimensions or None (see :func:`kernel_matrix`).
 
     Returns:
         ``mean`` and ``var`` ``(S, Q)`` float64 (``var`` includes the noise variance).
@@ -380,11 +427,11 @@ def posterior_predictive(
     os_ = outputscale.to(torch.float64)
     nv = noise_std.to(torch.float64).square()
     m = valid.to(torch.float64)
-    Khh = kernel_matrix(x_hist, x_hist, ls, os_, kernel) * (m.unsqueeze(2) * m.unsqueeze(1))
+    Khh = kernel_matrix(x_hist, x_hist, ls, os_, kernel, cat) * (m.unsqueeze(2) * m.unsqueeze(1))
     # noise plus a 1e-6 relative jitter (repeated coordinates of grid designs make Khh singular)
     diag = (nv + 1e-6 * os_).view(-1, 1) * m + (1.0 - m)
     Khh = Khh + torch.diag_embed(diag)
-    Kqh = kernel_matrix(x, x_hist, ls, os_, kernel) * m.unsqueeze(1)  # (S, Q, T)
+    Kqh = kernel_matrix(x, x_hist, ls, os_, kernel, cat) * m.unsqueeze(1)  # (S, Q, T)
     A = torch.linalg.solve(Khh, Kqh.transpose(1, 2))  # (S, T, Q)
     y = torch.where(valid, y_hist.to(torch.float64), 0.0)
     mean = (A * y.unsqueeze(2)).sum(1)
