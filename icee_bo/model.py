@@ -72,7 +72,9 @@ class ModelConfig:
             as in Gaussian-copula BO).
         categorical: the model reads a per-dimension categorical flag; along a flagged
             dimension the distance bias counts a mismatch of levels (0 or 1, as a continuous
-            dimension's largest squared distance) instead of the squared coordinate difference.
+            dimension's largest squared distance) instead of the squared coordinate difference,
+            and the coordinate itself (an arbitrary code) is not an input, so decisions do not
+            depend on how the levels are numbered.
         screen: the model has a first-stage scorer (:class:`Screen`): a narrow
             distance-attention reader of the encoded history that scores a candidate in a few
             thousand multiply-adds, trained on the same targets, for cascades over large sets.
@@ -372,6 +374,9 @@ class ICEEModel(nn.Module):
         parts = [x, m.unsqueeze(1).expand(S, n, D)]
         if self.cfg.categorical:
             flag = torch.zeros(S, D, dtype=x.dtype, device=x.device) if cat is None else cat.to(x.dtype)
+            # a categorical code is an arbitrary label: the model sees only the flag (and, through the
+            # distance bias, which levels match), so relabelling the levels changes no decision
+            parts[0] = x * (1 - flag).unsqueeze(1)
             parts.append(flag.unsqueeze(1).expand(S, n, D))
         elif cat is not None and bool(cat.any()):
             raise ConfigError("This model has no categorical inputs (cfg.categorical is False)")
