@@ -64,7 +64,8 @@ CAMPAIGN_SCHEMA: dict = {
                 "type": "object", "required": ["name", "kind", "log"],
                 "properties": {"kind": {"enum": ["float", "integer", "bool", "categorical"]},
                                "log": {"type": "boolean"}, "levels": {"type": "array"},
-                               "ordered": {"type": "boolean"}}}}}},
+                               "ordered": {"type": "boolean"}, "categorical": {"type": "boolean"}}}},
+            "cat": {"type": "array", "items": {"type": "boolean"}}}},
         "settings": {"type": "object"},
     },
 }
@@ -93,22 +94,31 @@ def _py(v):
     return v.item() if isinstance(v, np.generic) else v
 
 
-def encode_candidates(candidates, log="auto") -> tuple[np.ndarray, dict]:
+def encode_candidates(candidates, log="auto", categorical=None, codes: bool = False) -> tuple[np.ndarray, dict]:
     """Numeric ``(N, d)`` encoding of candidates, and the description needed to decode them.
 
-    Columns: floats as they are, integers as ordinal values, booleans as 0/1,
-    strings/categoricals one-hot (one column per level; a categorical's own level order,
-    else sorted). Log-scaled columns are encoded by ``log10``.
+    Columns: floats as they are, integers as ordinal values, booleans as 0/1. Unordered
+    categories (string columns, unordered pandas categoricals, and the numeric columns named in
+    ``categorical``) are, with ``codes=True`` (a model with categorical inputs), one column of
+    level codes ``0..L-1`` flagged categorical (``spec["cat"]``), compared by match/mismatch;
+    otherwise string and categorical columns are one-hot (one column per level) and the named
+    numeric columns stay as they are. Ordered pandas categoricals are ordinal codes with
+    ``codes=True``, else one-hot. Levels follow a categorical's own order, else sorted.
+    Log-scaled columns are encoded by ``log10``.
 
     Args:
         candidates: ``(N, d)`` array-like or a pandas DataFrame.
         log: ``"auto"`` (log-scale each numeric column whose positive values span more than
             a decade on a log-spaced grid, :func:`~icee_bo.candidates.is_log_scaled`), None
             (none), or a list of column names (DataFrames) or positions (arrays).
+        categorical: names (DataFrames) or positions (arrays) of numeric columns whose values
+            are unordered labels, or None.
+        codes: encode categories as flagged code columns (see above).
 
     Raises:
         InputError: a column of another type (dates, complex numbers, mixed objects), or a
-            log-scaled column with values <= 0, or an unknown log column.
+            log-scaled column with values <= 0, or an unknown log or categorical column, or a
+            column that is both.
     """
     try:
         import pandas as pd
@@ -173,17 +183,45 @@ def encode_candidates(candidates, log="auto") -> tuple[np.ndarray, dict]:
             if not (values[j] > 0).all():
                 raise InputError(f"log column {c!r} has values <= 0 (min {np.min(values[j])}), which have no logarithm")
             logged.add(j)
-    cols, spec = [], []
+    labelled = set()
+    for c in list(categorical or []):
+        if c not in names:
+            raise InputError(f"categorical column {c!r} is not a column; columns are {names}")
+        j = names.index(c)
+        if kinds[j][0] == "categorical":
+            continue  # already categorical
+        if j in logged and log != "auto":
+            raise InputError(f"column {c!r} cannot be both log-scaled and categorical")
+        logged.discard(j)
+        labelled.add(j)
+    cols, spec, cat = [], [], []
     for j, (kind, levels, ordered) in enumerate(kinds):
         entry = {"name": names[j], "kind": kind, "log": j in logged}
         if kind == "categorical":
             entry.update(levels=levels, ordered=ordered)
-            cols.append(np.stack([(values[j] == lv).astype(np.float64) for lv in levels], 1))
+            if codes:
+                code = np.full(len(values[j]), np.nan)
+                for k, lv in enumerate(levels):
+                    code[values[j] == lv] = k
+                cols.append(code[:, None])
+                cat.append(not ordered)
+            else:
+                block = np.stack([(values[j] == lv).astype(np.float64) for lv in levels], 1)
+                cols.append(block)
+                cat += [False] * block.shape[1]
+        elif j in labelled:
+            entry["categorical"] = True
+            if codes:  # the distinct values' positions: a code per level
+                cols.append(np.unique(values[j], return_inverse=True)[1].astype(np.float64)[:, None])
+            else:
+                cols.append(values[j][:, None])
+            cat.append(codes)
         else:
             cols.append((np.log10(values[j]) if j in logged else values[j])[:, None])
+            cat.append(False)
         spec.append(entry)
     X = as_candidate_array(np.concatenate(cols, 1))
-    return X, {"kind": "dataframe" if frame else "array", "columns": spec,
+    return X, {"kind": "dataframe" if frame else "array", "columns": spec, "cat": cat,
                "index": [_py(v) for v in candidates.index] if frame else None}
 
 
@@ -233,6 +271,10 @@ class Campaign:
         optimizer: a proposer (default ``Optimizer()``, the shipped ICEE model).
         n_init: points proposed at random before the first value is told.
         log: log-scaled columns: ``"auto"`` (default), None, or a list (see :func:`encode_candidates`).
+        categorical: numeric columns (names or positions) whose values are unordered labels
+            (string columns are categorical already); see :func:`encode_candidates`. An ICEE
+            model with categorical inputs compares them by match/mismatch; other proposers see
+            the values as given.
 
     Example:
         >>> import numpy as np
@@ -245,7 +287,7 @@ class Campaign:
     """
 
     def __init__(self, candidates, maximize: bool = False, seed: int | None = 0, optimizer=None, n_init: int = 1,
-                 log="auto"):
+                 log="auto", categorical=None):
         if seed is not None:
             if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
                 raise InputError(f"seed must be an integer or None, got {seed!r}")
@@ -253,15 +295,17 @@ class Campaign:
         if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or n_init < 1:
             raise InputError(f"n_init must be a positive integer, got {n_init!r}")
         self.candidates = candidates
-        self.X, self._spec = encode_candidates(candidates, log)
-        self._frame = self._spec["kind"] == "dataframe"
-        # rows in their original form, for results (arrays: the validated float array)
-        self._rows = candidates if self._frame else (
-            candidates if isinstance(candidates, np.ndarray) and candidates.ndim == 2 else as_candidate_array(candidates))
         if optimizer is None:
             from icee_bo.optimizer import Optimizer
 
             optimizer = Optimizer()
+        self.X, self._spec = encode_candidates(candidates, log, categorical,
+                                               codes=bool(getattr(optimizer, "categorical", False)))
+        self.cat = np.asarray(self._spec["cat"], dtype=bool)
+        self._frame = self._spec["kind"] == "dataframe"
+        # rows in their original form, for results (arrays: the validated float array)
+        self._rows = candidates if self._frame else (
+            candidates if isinstance(candidates, np.ndarray) and candidates.ndim == 2 else as_candidate_array(candidates))
         d_max = getattr(optimizer, "d_max", None)
         if d_max is not None and self.X.shape[1] > d_max:
             raise InputError(f"candidates encode to d={self.X.shape[1]} columns, but the model supports at most d_max={d_max}")
@@ -394,7 +438,8 @@ class Campaign:
         proposed = q - len(chosen) > 0
         if proposed:
             if self._state is None:
-                self._state = self.optimizer.prepare(to_unit_cube(self.X))
+                U = to_unit_cube(self.X)
+                self._state = self.optimizer.prepare(U, self.cat) if self.cat.any() else self.optimizer.prepare(U)
             y = to_minimized(mean, self.maximize)
             new = [int(a) for a in self.optimizer.propose(self._state, idx, y, excluded, q - len(chosen), self.rng)]
             if len(set(new)) != len(new) or excluded[new].any():
@@ -626,10 +671,11 @@ class Campaign:
             if candidates is None:
                 candidates = _decode_candidates(c)
             log = [col["name"] for col in c["columns"] if col["log"]]
+            categorical = [col["name"] for col in c["columns"] if col.get("categorical")]
             if optimizer is None:
                 optimizer = _make_optimizer(data["settings"].get("optimizer", {}), where)
             camp = cls(candidates, maximize=data["maximize"], seed=data["seed"], optimizer=optimizer,
-                       n_init=data["n_init"], log=log)
+                       n_init=data["n_init"], log=log, categorical=categorical)
         except (InputError, KeyError, TypeError, ValueError) as e:
             if isinstance(e, CampaignFileError):
                 raise

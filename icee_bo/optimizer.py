@@ -42,6 +42,9 @@ class Proposer(Protocol):
 
         Args:
             X: ``(N, d)`` candidates in the unit cube.
+
+        A proposer with ``categorical = True`` also takes ``prepare(X, cat)``, ``cat`` a ``(d,)``
+        bool flag of the columns that hold category codes.
         """
 
     def propose(self, state: Any, index: np.ndarray, y: np.ndarray, excluded: np.ndarray, q: int,
@@ -153,6 +156,7 @@ def run_minimize(
     maximize: bool = False,
     by_index: bool = False,
     progress: bool = False,
+    categorical=None,
 ) -> OptimizationResult:
     """Optimise ``f`` over the candidate rows with ``proposer``: ask, evaluate, tell.
 
@@ -171,7 +175,7 @@ def run_minimize(
         raise InputError(f"target must be a finite number, got {target!r}")
     if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or not 1 <= n_init <= budget:
         raise InputError(f"n_init must be an integer in [1, budget={budget}], got {n_init!r}")
-    camp = Campaign(X, maximize=maximize, seed=seed, optimizer=proposer, n_init=n_init, log=None)
+    camp = Campaign(X, maximize=maximize, seed=seed, optimizer=proposer, n_init=n_init, log=None, categorical=categorical)
     if initial_indices is not None:
         camp.enqueue(_check_initial(initial_indices, N, budget))
     index: list[int] = []
@@ -251,7 +255,7 @@ class MinimizeMixin:
 
     def minimize(self, f, candidates, budget: int, seed: int | None = None, initial_indices=None, n_init: int = 1,
                  callback=None, target: float | None = None, time_limit: float | None = None,
-                 by_index: bool = False, progress: bool = False) -> OptimizationResult:
+                 by_index: bool = False, progress: bool = False, categorical=None) -> OptimizationResult:
         """Minimise ``f`` over a discrete candidate set.
 
         Args:
@@ -267,6 +271,8 @@ class MinimizeMixin:
             time_limit: stop after this many seconds of wall-clock.
             by_index: call ``f`` with the candidate's index instead of its row.
             progress: show a tqdm progress bar with the best value so far.
+            categorical: positions of columns whose values are unordered labels (compared by
+                match/mismatch by a model with categorical inputs; other methods see the values).
 
         Returns:
             :class:`OptimizationResult`.
@@ -288,16 +294,16 @@ class MinimizeMixin:
         """
         return run_minimize(self, f, candidates, budget, seed=seed, initial_indices=initial_indices, n_init=n_init,
                             callback=callback, target=target, time_limit=time_limit, by_index=by_index,
-                            progress=progress)
+                            progress=progress, categorical=categorical)
 
     def maximize(self, f, candidates, budget: int, seed: int | None = None, initial_indices=None, n_init: int = 1,
                  callback=None, target: float | None = None, time_limit: float | None = None,
-                 by_index: bool = False, progress: bool = False) -> OptimizationResult:
+                 by_index: bool = False, progress: bool = False, categorical=None) -> OptimizationResult:
         """Maximise ``f``; as :meth:`minimize`, with ``target``, the callback's result, the
         result and ``EvaluationError.result`` all in ``f``'s own sign (stop once ``y >= target``)."""
         return run_minimize(self, f, candidates, budget, seed=seed, initial_indices=initial_indices, n_init=n_init,
                             callback=callback, target=target, time_limit=time_limit, maximize=True, by_index=by_index,
-                            progress=progress)
+                            progress=progress, categorical=categorical)
 
 
 class Optimizer(MinimizeMixin):
@@ -351,6 +357,11 @@ class Optimizer(MinimizeMixin):
             self.model.cfg, chunk, acquisition, threads, shortlist)
         self.mode, self.batch = mode, batch
         self.d_max = self.model.cfg.d_max
+
+    @property
+    def categorical(self) -> bool:
+        """Whether the model reads categorical flags (then campaigns encode categories as flagged codes)."""
+        return self.model.cfg.categorical
 
     @property
     def name(self) -> str:

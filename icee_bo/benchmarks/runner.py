@@ -112,7 +112,8 @@ def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None =
         opt = make_method(method, model, task)
         f = lambda i: task.observe(i, obs_rng)
         t0 = time.perf_counter()
-        res = opt.minimize(f, task.X, budget=min(budget, len(task.X)), seed=seed, initial_indices=init, by_index=True)
+        res = opt.minimize(f, task.X, budget=min(budget, len(task.X)), seed=seed, initial_indices=init, by_index=True,
+                           categorical=list(task.categorical) or None)
         wall = time.perf_counter() - t0
         norm, frac = regret_curves(task.values, res.indices)
         rec.update(status="ok", indices=res.indices.tolist(), y=res.y.tolist(),

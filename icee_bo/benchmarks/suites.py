@@ -69,6 +69,7 @@ class Task:
         hyper: the true GP hyperparameters (gp-prior tasks only; for the oracle methods).
         design_key: the name whose initial design this task shares (default ``name``): a
             transformed copy of a task starts from the same points as the original.
+        categorical: positions of the columns of unordered choices (passed to ``minimize``).
     """
 
     suite: str
@@ -78,6 +79,7 @@ class Task:
     observe: Callable[[int, np.random.Generator], float]
     hyper: object = None
     design_key: str | None = None
+    categorical: tuple[int, ...] = ()
 
 
 def _exact(values: np.ndarray):
@@ -136,7 +138,8 @@ def _hpo_task(benchmark: str, dataset: str, noisy: bool) -> Task:
         def observe(i, rng, s=t.samples):
             row = s[i][~np.isnan(s[i])]  # the seeds this configuration has
             return float(row[rng.integers(len(row))])
-    return Task(benchmark, f"{dataset}{'-noisy' if noisy else ''}", t.X, t.mean, observe)
+    return Task(benchmark, f"{dataset}{'-noisy' if noisy else ''}", t.X, t.mean, observe,
+                categorical=tuple(int(j) for j in np.nonzero(t.categorical)[0]))
 
 
 def make_task(spec: dict) -> Task:

@@ -1,0 +1,190 @@
+"""Categorical inputs, rank-only value features, the first-stage cascade and warm starts."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from icee_bo import Campaign, Optimizer
+from icee_bo.decision import CandidateScorer, choose
+from icee_bo.errors import InputError
+from icee_bo.model import ICEEModel, ModelConfig, _mismatch
+from icee_bo.priors import GPPriorConfig, kernel_matrix, sample_gp_tasks
+from icee_bo.warm_start import warm_start
+
+
+def _model(**kw) -> ICEEModel:
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        cfg = dict(d_max=6, width=32, heads=2, history_layers=1, candidate_layers=1, categorical=True,
+                   value_features="rank", screen=True, ei_head=True, ei_output="log", acquisition="ei")
+        cfg.update(kw)
+        m = ICEEModel(ModelConfig(**cfg)).eval()
+    # a fresh head is near zero everywhere; scale the weights so scores are far from ties
+    with torch.no_grad():
+        for p in m.parameters():
+            p.mul_(3.0)
+    return m
+
+
+def _mixed_set(n=300, seed=0):
+    """Two continuous columns and a categorical one with 5 levels (codes 0..4 / 4)."""
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.random(n), rng.random(n), rng.integers(0, 5, n) / 4.0])
+    return X, np.array([False, False, True])
+
+
+def test_mismatch_counts_categorical_differences():
+    gen = torch.Generator().manual_seed(0)
+    xq = torch.randint(0, 3, (2, 7, 4), generator=gen).float()
+    xk = torch.randint(0, 3, (2, 5, 4), generator=gen).float()
+    cat = torch.tensor([[True, False, True, False], [False, False, False, False]])
+    d = torch.tensor([4, 3])
+    got = _mismatch(xq, xk, d, cat)[:, 0]
+    want = torch.zeros(2, 7, 5)
+    for i in range(7):
+        for j in range(5):
+            want[0, i, j] = sum(float(xq[0, i, c] != xk[0, j, c]) for c in (0, 2)) / 4
+    assert torch.equal(got, want)
+    assert _mismatch(xq, xk, d, None) is None
+
+
+def test_overlap_kernel_in_the_prior():
+    x = torch.tensor([[[0.0, 0.5], [0.0, 1.0], [1.0, 0.5]]], dtype=torch.float64)
+    ls = torch.tensor([[0.5, 2.0]], dtype=torch.float64)
+    cat = torch.tensor([[False, True]])
+    K = kernel_matrix(x, x, ls, torch.tensor([1.0]), torch.tensor([0]), cat)[0]
+    # rows 0 and 1 differ only in the categorical level: r^2 = 1 / 2^2; rows 0 and 2 in the continuous one
+    assert K[0, 1].item() == pytest.approx(np.exp(-0.5 * 0.25))
+    assert K[0, 2].item() == pytest.approx(np.exp(-0.5 * 4.0))
+    # a categorical level's code value does not matter, only the match
+    x2 = x.clone()
+    x2[0, 1, 1] = 0.0
+    assert kernel_matrix(x2, x2, ls, torch.tensor([1.0]), torch.tensor([0]), cat)[0, 0, 1].item() == pytest.approx(
+        np.exp(-0.5 * 0.25))
+    cfg = GPPriorConfig(d_min=3, d_max=3, pad_to=3, designs=("table",), categorical_prob=1.0)
+    tb = sample_gp_tasks(cfg, 16, 64, torch.Generator().manual_seed(0))
+    assert tb.cat is not None and bool(tb.cat.any())
+    assert bool(tb.exact.all())  # an overlap-kernel GP keeps its exact posterior
+
+
+def test_relabelling_categorical_levels_changes_no_score():
+    m = _model()
+    X, cat = _mixed_set()
+    perm = np.array([3, 0, 4, 1, 2])  # level k -> level perm[k]
+    X2 = X.copy()
+    X2[:, 2] = perm[np.rint(X[:, 2] * 4).astype(int)] / 4.0
+    idx = torch.tensor([[5, 17, 40, 99]])
+    y = torch.tensor([[0.3, -1.0, 2.0, 0.1]])
+    a = CandidateScorer(m, torch.tensor(X).float().unsqueeze(0), cat=torch.tensor(cat)).log_scores(idx, y)
+    b = CandidateScorer(m, torch.tensor(X2).float().unsqueeze(0), cat=torch.tensor(cat)).log_scores(idx, y)
+    assert torch.allclose(a, b, atol=1e-5)
+    # without the flag the code is a coordinate and the relabelling does change scores
+    c = CandidateScorer(m, torch.tensor(X).float().unsqueeze(0)).log_scores(idx, y)
+    d = CandidateScorer(m, torch.tensor(X2).float().unsqueeze(0)).log_scores(idx, y)
+    assert not torch.allclose(c, d, atol=1e-3)
+
+
+def test_rank_features_make_decisions_invariant_to_increasing_transforms():
+    m = _model(categorical=False, screen=False)
+    X = np.random.default_rng(1).random((400, 2))
+    f = lambda x: float(((x - 0.3) ** 2).sum())
+    opt = Optimizer(m)
+    base = opt.minimize(f, X, budget=25, seed=0).indices
+    for g in (lambda v: np.log(v + 1e-3), lambda v: v ** 3 * 1e6, lambda v: np.exp(20 * v)):
+        got = opt.minimize(lambda x: float(g(f(x))), X, budget=25, seed=0).indices
+        assert np.array_equal(got, base)
+    # the z-score model is not invariant (the property is the features', not the test's)
+    z = Optimizer(_model(categorical=False, screen=False, value_features="z+rank"))
+    zb = z.minimize(f, X, budget=25, seed=0).indices
+    assert not all(np.array_equal(zb, z.minimize(lambda x: float(g(f(x))), X, budget=25, seed=0).indices)
+                   for g in (lambda v: np.exp(20 * v), lambda v: v ** 3 * 1e6))
+
+
+def test_campaign_encodes_strings_as_flagged_codes_for_a_categorical_model():
+    pd = pytest.importorskip("pandas")
+    rng = np.random.default_rng(0)
+    n = 200
+    df = pd.DataFrame({"lr": rng.random(n), "act": rng.choice(["relu", "tanh", "gelu"], n),
+                       "opt": pd.Categorical(rng.choice(["s", "m", "l"], n), categories=["s", "m", "l"], ordered=True)})
+    camp = Campaign(df, optimizer=Optimizer(_model()), seed=0)
+    assert camp.X.shape == (n, 3) and camp.cat.tolist() == [False, True, False]
+    assert sorted(set(camp.X[:, 1])) == [0.0, 1.0, 2.0]
+    # the same set with the levels renamed (so they sort in another order) gives the same proposals
+    ren = df.assign(act=df["act"].map({"relu": "z-relu", "tanh": "a-tanh", "gelu": "m-gelu"}))
+    runs = []
+    for frame in (df, ren):
+        c = Campaign(frame, optimizer=Optimizer(_model()), seed=0)
+        for _ in range(12):
+            (i,) = c.ask()
+            c.tell(i, float(frame["lr"].iat[i] + (frame["act"].iat[i] in ("tanh", "a-tanh"))))
+        runs.append([t["index"] for t in c._trials])
+    assert runs[0] == runs[1]
+    # a model without categorical inputs gets one-hot columns, as before
+    assert Campaign(df, optimizer=Optimizer(_model(categorical=False, d_max=8)), seed=0).X.shape == (n, 1 + 3 + 3)
+
+
+def test_campaign_categorical_numeric_columns_round_trip(tmp_path):
+    X, _ = _mixed_set(120)
+    X[:, 2] = np.rint(X[:, 2] * 4) * 10 + 7  # labels 7, 17, ... 47
+    camp = Campaign(X, optimizer=Optimizer(_model()), seed=0, categorical=[2])
+    assert camp.cat.tolist() == [False, False, True]
+    for _ in range(3):
+        (i,) = camp.ask()
+        camp.tell(i, float(X[i, 0]))
+    camp.save(tmp_path / "c.json")
+    back = Campaign.load(tmp_path / "c.json", optimizer=Optimizer(_model()))
+    assert back.cat.tolist() == [False, False, True] and np.array_equal(back.X, camp.X)
+    with pytest.raises(InputError, match="not a column"):
+        Campaign(X, optimizer=Optimizer(_model()), categorical=[5])
+
+
+def test_cascade_with_a_long_shortlist_is_the_exact_path_and_a_short_one_stays_inside_it():
+    m = _model()
+    X, cat = _mixed_set(500)
+    x = torch.tensor(X).float().unsqueeze(0)
+    idx = torch.tensor([[1, 2, 3, 50, 60]])
+    y = torch.tensor([[0.5, 0.1, 0.9, 0.3, -0.2]])
+    exact = CandidateScorer(m, x, cat=torch.tensor(cat)).log_scores(idx, y)
+    assert torch.equal(CandidateScorer(m, x, cat=torch.tensor(cat), shortlist=500).log_scores(idx, y), exact)
+    sc = CandidateScorer(m, x, cat=torch.tensor(cat), shortlist=32)
+    timings = {}
+    s = sc.log_scores(idx, y, timings)
+    assert set(timings) == {"encode", "screen", "candidates"}
+    first = m.log_policy(m.score_screen(sc.c, sc.x, *m.encode_history(sc.x[:, idx[0]], y.double(),
+                                                                     torch.ones_like(y, dtype=torch.bool), sc.d, sc.cat),
+                                        sc.x[:, idx[0]], sc.d, sc.cat), sc.acquisition)
+    first[0, idx[0]] = -float("inf")
+    short = torch.topk(first, 32, dim=1).indices[0]
+    # shortlisted candidates carry the full model's score; every other one is >= 30 nats lower
+    assert torch.allclose(s[0, short], exact[0, short], atol=1e-5)
+    rest = torch.ones(500, dtype=torch.bool)
+    rest[short] = False
+    assert float(s[0, rest].max()) <= float(s[0, short].min()) - 30 + 1e-3
+    excluded = torch.zeros(1, 500, dtype=torch.bool)
+    excluded[0, idx[0]] = True
+    g = int(choose(s, excluded, "greedy", None)[0, 0])
+    assert g in short.tolist() and g == int(short[exact[0, short].argmax()])
+    draws = choose(s, excluded, "sample", torch.Generator().manual_seed(0), q=20)[0].tolist()
+    assert set(draws) <= set(short.tolist())
+
+
+def test_shortlist_needs_a_first_stage():
+    with pytest.raises(InputError, match="first-stage"):
+        Optimizer(_model(screen=False), shortlist=64)
+    with pytest.raises(InputError, match="shortlist"):
+        Optimizer(_model(), shortlist=0)
+
+
+def test_warm_start_reproduces_the_smaller_model_on_its_inputs():
+    small = _model(d_max=3, categorical=False, screen=False, value_features="z+rank")
+    big = ICEEModel(dataclasses.replace(small.cfg, d_max=6, categorical=True, screen=True)).eval()
+    fresh = warm_start(big, small)
+    assert all(n.startswith("screen.") for n in fresh) and fresh
+    x = torch.rand(1, 90, 3, generator=torch.Generator().manual_seed(0))
+    idx = torch.tensor([[4, 8, 15, 16]])
+    y = torch.tensor([[0.2, 0.4, -0.3, 1.0]])
+    a = CandidateScorer(small, x).log_scores(idx, y)
+    b = CandidateScorer(big, x).log_scores(idx, y)
+    assert torch.allclose(a, b, atol=1e-5)
