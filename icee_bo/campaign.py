@@ -232,7 +232,7 @@ def _optimizer_settings(opt) -> dict:
     out = {"name": getattr(opt, "name", type(opt).__name__), "class": type(opt).__name__}
     if hasattr(opt, "model") and hasattr(opt, "mode"):
         out.update(mode=opt.mode, batch=opt.batch, acquisition=opt.acquisition, model_sha256=model_digest(opt.model),
-                   model_path=opt.model_path)
+                   model_path=opt.model_path, shortlist=getattr(opt, "shortlist", None))
     return out
 
 
@@ -243,7 +243,8 @@ def _make_optimizer(settings: dict, where: str):
     cls = settings.get("class")
     if cls == "Optimizer":
         opt = Optimizer(model=settings.get("model_path"), mode=settings.get("mode", "greedy"),
-                        batch=settings.get("batch", "sample"), acquisition=settings.get("acquisition"))
+                        batch=settings.get("batch", "sample"), acquisition=settings.get("acquisition"),
+                        shortlist=settings.get("shortlist"))
         from icee_bo.checkpoints import model_digest
 
         got = model_digest(opt.model)

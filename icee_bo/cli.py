@@ -141,7 +141,9 @@ def _scale(args: argparse.Namespace) -> int:
     from icee_bo.benchmarks import growth_exponent, make_method, time_decisions
     from icee_bo.benchmarks.scale import decision_breakdown
 
-    _positive(args, "repeats", "n", "t", "d")
+    _positive(args, "repeats", "n", "t", "d", "campaign_steps")
+    if args.campaign_n < 0 or (args.campaign_n and args.campaign_n < args.campaign_steps):
+        raise InputError(f"--campaign-n must be 0 or at least --campaign-steps, got {args.campaign_n}")
     _distinct(args, "methods")
     for name in ("ns", "ts"):
         if any(v < 1 for v in getattr(args, name)):
@@ -176,10 +178,21 @@ def _scale(args: argparse.Namespace) -> int:
         measure(n, args.t)
     for t in args.ts:
         measure(args.n, t)
+    campaigns = []
+    if args.campaign_n:
+        from icee_bo.benchmarks.scale import campaign_decision_time
+
+        for name, m in methods.items():
+            if name.startswith("gp") and args.campaign_n > args.gp_max_n:
+                continue
+            c = {"method": name, **campaign_decision_time(m, args.campaign_n, args.campaign_steps, d=args.d)}
+            campaigns.append(c)
+            print(f"{name:<12} campaign N={c['n']} steps={c['steps']}: decisions {c['decision_total_s']:.2f} s in total "
+                  f"(median {c['decision_median_s'] * 1e3:.1f} ms)", flush=True)
     import torch
 
     result = {"d": args.d, "threads": args.threads, "torch_threads": torch.get_num_threads(), "rows": rows,
-              "exponents": {}, "ratios": {}}
+              "campaigns": campaigns, "exponents": {}, "ratios": {}}
     for name in methods:
         byn = [(r["n"], r["seconds"]) for r in rows if r["method"] == name and r["t"] == args.t]
         byt = [(r["t"], r["seconds"]) for r in rows if r["method"] == name and r["n"] == args.n]
@@ -256,6 +269,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--d", type=int, default=2)
     sc.add_argument("--repeats", type=int, default=5)
     sc.add_argument("--gp-max-n", type=int, default=100000, help="skip GP methods above this N")
+    sc.add_argument("--campaign-n", type=int, default=0, help="also time whole campaigns over this many candidates (0: no)")
+    sc.add_argument("--campaign-steps", type=int, default=100, help="evaluations per timed campaign")
     sc.add_argument("--model", default=None)
     sc.add_argument("--threads", default="auto", help="ICEE intra-op threads per decision: auto or a number")
     sc.add_argument("--out", default=None, help="write the measurements as JSON here")

@@ -17,7 +17,7 @@ import torch.nn.functional as F
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
-__all__ = ["CandidateScorer", "check_scoring_settings", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
+__all__ = ["CandidateScorer", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
 # at and above this many candidates a decision uses torch's thread count; below it one thread.
@@ -26,6 +26,11 @@ MODES = ("greedy", "sample")
 # 21.0 ms; N = 32768: 134 vs 93 ms. Under contention extra threads cost up to 60x (issue 13), so
 # small sets, where they gain least, stay on one.
 THREADS_LARGE_N = 4096
+# shortlist="auto" (see auto_shortlist)
+CASCADE_MIN_N = 512
+SHORTLIST_MIN = 128
+SHORTLIST_SQRT = 8.0
+SCREEN_CHUNK = 2048
 
 
 @contextlib.contextmanager
@@ -59,9 +64,9 @@ def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> 
             ``threads`` not a positive integer, ``"auto"`` or None, or ``shortlist`` not None
             or a positive integer, or given for a model without a first-stage scorer.
     """
-    if not (shortlist is None or (_is_int(shortlist) and shortlist >= 1)):
-        raise InputError(f"shortlist must be None or a positive integer, got {shortlist!r}")
-    if shortlist is not None and not cfg.screen:
+    if not (shortlist is None or shortlist == "auto" or (_is_int(shortlist) and shortlist >= 1)):
+        raise InputError(f"shortlist must be None, 'auto' or a positive integer, got {shortlist!r}")
+    if shortlist not in (None, "auto") and not cfg.screen:
         raise InputError("shortlist needs a model with a first-stage scorer (its config has screen = false)")
     if isinstance(chunk, (bool, np.bool_)) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise InputError(f"chunk must be a positive integer, got {chunk!r}")
@@ -71,7 +76,15 @@ def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> 
                                                      and not isinstance(threads, (bool, np.bool_)) and threads >= 1)):
         raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
     return (int(chunk), acquisition, threads if threads in (None, "auto") else int(threads),
-            None if shortlist is None else int(shortlist))
+            shortlist if shortlist in (None, "auto") else int(shortlist))
+
+
+def auto_shortlist(n: int) -> int | None:
+    """The cascade's shortlist for ``n`` candidates under ``shortlist="auto"``: None (the exact path)
+    up to :data:`CASCADE_MIN_N`, else ``max(SHORTLIST_MIN, ceil(SHORTLIST_SQRT * sqrt(n)))``."""
+    if n <= CASCADE_MIN_N:
+        return None
+    return max(SHORTLIST_MIN, math.ceil(SHORTLIST_SQRT * math.sqrt(n)))
 
 
 class CandidateScorer:
@@ -95,6 +108,7 @@ class CandidateScorer:
             first stage's score shifted 30 nats below the lowest of the shortlist, so greedy
             choices come from the shortlist and a sample is a sample from the policy restricted
             to it (the rest keep at most ``e^-30`` of the mass each). No effect when ``N <= K``.
+            ``"auto"``: K from :func:`auto_shortlist` (the exact path for small sets).
     """
 
     def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
@@ -121,15 +135,17 @@ class CandidateScorer:
             if bool(c.any()):
                 self.cat = F.pad(c, (0, D - width))
         self.chunk = chunk
-        self.shortlist = shortlist
         n = x.shape[1]
+        if shortlist == "auto":
+            shortlist = auto_shortlist(n) if model.cfg.screen else None
+        self.shortlist = shortlist
         # "auto": one thread for small sets; for large ones every thread torch may use here (all cores
         # by default, 1 inside a benchmark worker that was limited to one)
         self.threads = (1 if n < THREADS_LARGE_N else torch.get_num_threads()) if threads == "auto" else threads
         with intra_op_threads(self.threads), torch.inference_mode():
             self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, width), once per campaign
             # the first stage's candidate features, when it may run
-            self.c = model.screen_features(self.q) if shortlist is not None and shortlist < N else None
+            self.c = model.screen_features(self.q, self.x, self.d, self.cat) if shortlist is not None and shortlist < N else None
 
     @property
     def n(self) -> int:
@@ -181,9 +197,11 @@ class CandidateScorer:
                     out[:, sl] = m.log_policy(logits, self.acquisition)
                 t2 = t1
             else:
-                for s in range(0, self.n, self.chunk):
-                    sl = slice(s, s + self.chunk)
-                    logits = m.score_screen(self.c[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
+                step = min(self.chunk, SCREEN_CHUNK)  # small chunks keep the (h, chunk, t) logits in cache
+                q_aug, c1 = self.c
+                for s in range(0, self.n, step):
+                    sl = slice(s, s + step)
+                    logits = m.score_screen((q_aug[:, :, sl], c1[:, sl]), self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
                     out[:, sl] = m.log_policy(logits, self.acquisition)
                 first = out if index is None else out.scatter(1, torch.as_tensor(index, device=dev), -math.inf)
                 top = torch.topk(first, self.shortlist, dim=1).indices  # (B, K)

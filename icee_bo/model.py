@@ -310,6 +310,50 @@ class Screen(nn.Module):
         init = torch.logspace(math.log10(2.0), math.log10(200.0), heads)
         self.raw_scale = nn.Parameter(init + torch.log(-torch.expm1(-init)))
 
+    def candidate_cache(self, c: torch.Tensor, uc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The history-independent part of :meth:`forward`, computed once per candidate set.
+
+        Args:
+            c: ``(S, Q, hidden)`` ``self.cand`` of the candidate embeddings; uc: ``(S, Q, D)`` positions.
+
+        Returns:
+            ``q_aug`` ``(S, h, Q, D + 2)`` (augmented queries, see :meth:`forward`) and ``c1``
+            ``(S, Q, hidden)`` (the candidate's share of the MLP's first layer, bias included).
+        """
+        S, Q, _ = uc.shape
+        s = F.softplus(self.raw_scale).view(1, self.heads, 1, 1)
+        uc2 = uc.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, Q, 1)
+        q_aug = torch.cat([(2 * s) * uc.unsqueeze(1), torch.ones_like(uc2).expand(S, self.heads, Q, 1), s * uc2], -1)
+        lin = self.mlp[0]
+        c1 = F.linear(c, lin.weight[:, self.heads * self.dv:], lin.bias)
+        return q_aug, c1
+
+    def forward_cached(self, q_aug: torch.Tensor, c1: torch.Tensor, memory: torch.Tensor, uh: torch.Tensor,
+                       key_mask: torch.Tensor | None, mismatch: torch.Tensor | None) -> torch.Tensor:
+        """:meth:`forward` from :meth:`candidate_cache`'s output."""
+        S, h, Q, _ = q_aug.shape
+        K = memory.shape[1]
+        dv = self.dv
+        s = F.softplus(self.raw_scale).view(1, h, 1, 1)
+        kb = self.key(memory).view(S, K, h, 1 + dv).transpose(1, 2)  # (S, h, K, 1 + dv)
+        bias, v = kb[..., :1], kb[..., 1:]  # (S, h, K, 1), (S, h, K, dv)
+        # logits b_j - s|u - u_j|^2 less the common -s|u|^2, as one product of augmented vectors (see
+        # DistanceAttention): query [2s u, 1, s|u|^2], key [u_j, b_j - s|u_j|^2, 0], null key [0, b_0, 1]
+        uh2 = uh.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, K-1, 1)
+        k_pos = torch.cat([uh.unsqueeze(1).expand(S, h, K - 1, -1), bias[:, :, 1:] - s * uh2,
+                           torch.zeros_like(uh2).expand(S, h, K - 1, 1)], -1)
+        k_null = torch.cat([torch.zeros(S, h, 1, uh.shape[-1], dtype=uh.dtype, device=uh.device), bias[:, :, :1],
+                            torch.ones(S, h, 1, 1, dtype=uh.dtype, device=uh.device)], -1)
+        logits = q_aug @ torch.cat([k_null, k_pos], 2).transpose(-1, -2)  # (S, h, Q, K)
+        if mismatch is not None:
+            logits = logits - s * F.pad(mismatch, (1, 0))
+        if key_mask is not None:
+            logits = logits + key_mask
+        out = (torch.softmax(logits, dim=-1) @ v).transpose(1, 2).reshape(S, Q, h * dv)  # (S, Q, h dv)
+        lin = self.mlp[0]
+        hidden = F.relu(F.linear(out, lin.weight[:, : h * dv]) + c1)
+        return self.mlp[2](hidden)
+
     def forward(self, c: torch.Tensor, uc: torch.Tensor, memory: torch.Tensor, uh: torch.Tensor,
                 key_mask: torch.Tensor | None, mismatch: torch.Tensor | None) -> torch.Tensor:
         """Args:
@@ -321,28 +365,7 @@ class Screen(nn.Module):
         Returns:
             ``(S, Q, 2)`` outputs, read like :meth:`ICEEModel.score`'s.
         """
-        S, Q, _ = uc.shape
-        K = memory.shape[1]
-        h, dv = self.heads, self.dv
-        s = F.softplus(self.raw_scale).view(1, h, 1, 1)
-        kb = self.key(memory).view(S, K, h, 1 + dv).transpose(1, 2)  # (S, h, K, 1 + dv)
-        bias, v = kb[..., :1], kb[..., 1:]  # (S, h, K, 1), (S, h, K, dv)
-        # logits b_j - s|u - u_j|^2 less the common -s|u|^2, as one product of augmented vectors (see
-        # DistanceAttention): query [2s u, 1, s|u|^2], key [u_j, b_j - s|u_j|^2, 0], null key [0, b_0, 1]
-        uc2 = uc.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, Q, 1)
-        q_aug = torch.cat([(2 * s) * uc.unsqueeze(1), torch.ones_like(uc2).expand(S, h, Q, 1), s * uc2], -1)
-        uh2 = uh.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, K-1, 1)
-        k_pos = torch.cat([uh.unsqueeze(1).expand(S, h, K - 1, -1), bias[:, :, 1:] - s * uh2,
-                           torch.zeros_like(uh2).expand(S, h, K - 1, 1)], -1)
-        k_null = torch.cat([torch.zeros(S, h, 1, uh.shape[-1], dtype=uh.dtype, device=uh.device), bias[:, :, :1],
-                            torch.ones(S, h, 1, 1, dtype=uh.dtype, device=uh.device)], -1)
-        logits = q_aug @ torch.cat([k_null, k_pos], 2).transpose(-1, -2)  # (S, h, Q, K), up to -s|u|^2 per query
-        if mismatch is not None:
-            logits = logits - s * F.pad(mismatch, (1, 0))
-        if key_mask is not None:
-            logits = logits + key_mask
-        out = (torch.softmax(logits, dim=-1) @ v).transpose(1, 2).reshape(S, Q, h * dv)  # (S, Q, h dv)
-        return self.mlp(torch.cat([out, c], -1))
+        return self.forward_cached(*self.candidate_cache(c, uc), memory, uh, key_mask, mismatch)
 
 
 class ICEEModel(nn.Module):
@@ -438,20 +461,28 @@ class ICEEModel(nn.Module):
             q = blk(q, memory, uc, uh, key_mask, mm)
         return self.head(self.ln_out(q))
 
-    def screen_features(self, q: torch.Tensor) -> torch.Tensor:
-        """``(S, N, width)`` candidate embeddings -> ``(S, N, hidden)`` inputs of :meth:`score_screen`
-        (history-independent: computed once per campaign)."""
-        if self.screen is None:
-            raise ConfigError("This model has no first-stage scorer (cfg.screen is False)")
-        return self.screen.cand(q)
+    def screen_features(self, q: torch.Tensor, xc: torch.Tensor, d: torch.Tensor,
+                        cat: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The first stage's history-independent inputs (computed once per campaign).
 
-    def score_screen(self, c: torch.Tensor, xc: torch.Tensor, memory: torch.Tensor, key_mask: torch.Tensor | None,
-                     xh: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None) -> torch.Tensor:
-        """First-stage outputs ``(S, Q, 2)`` (read by :meth:`log_policy` like :meth:`score`'s), from
-        :meth:`screen_features` ``c`` and the same history encoding."""
+        Args:
+            q: ``(S, N, width)`` from :meth:`embed_candidates`; xc: ``(S, N, d_max)``; d: ``(S,)``.
+
+        Returns:
+            :meth:`Screen.candidate_cache` of the candidates: ``(S, h, N, max(d) + 2)`` and ``(S, N, hidden)``.
+        """
         if self.screen is None:
             raise ConfigError("This model has no first-stage scorer (cfg.screen is False)")
-        return self.screen(c, _positions(xc, d, cat), memory, _positions(xh, d, cat), key_mask, _mismatch(xc, xh, d, cat))
+        return self.screen.candidate_cache(self.screen.cand(q), _positions(xc, d, cat))
+
+    def score_screen(self, cache: tuple[torch.Tensor, torch.Tensor], xc: torch.Tensor, memory: torch.Tensor,
+                     key_mask: torch.Tensor | None, xh: torch.Tensor, d: torch.Tensor,
+                     cat: torch.Tensor | None = None) -> torch.Tensor:
+        """First-stage outputs ``(S, Q, 2)`` (read by :meth:`log_policy` like :meth:`score`'s), from
+        :meth:`screen_features` ``cache`` of the candidates ``xc`` and the same history encoding."""
+        if self.screen is None:
+            raise ConfigError("This model has no first-stage scorer (cfg.screen is False)")
+        return self.screen.forward_cached(*cache, memory, _positions(xh, d, cat), key_mask, _mismatch(xc, xh, d, cat))
 
     def log_policy(self, logits: torch.Tensor, acquisition: str = "pi") -> torch.Tensor:
         """Log-scores to rank (greedy) or sample (``p ∝ exp``) candidates, from :meth:`score`'s output.

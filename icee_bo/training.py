@@ -87,8 +87,8 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
     if cfg.objective == "dense":
         loss = _dense_loss(model, logits, batch, cfg, denom)
         if model.screen is not None:
-            first = model.score_screen(model.screen_features(q.detach()), batch.xq, memory.detach(), key_mask,
-                                       batch.xh, batch.d, batch.cat)
+            cache = model.screen_features(q.detach(), batch.xq, batch.d, batch.cat)
+            first = model.score_screen(cache, batch.xq, memory.detach(), key_mask, batch.xh, batch.d, batch.cat)
             loss = loss + _dense_loss(model, first, batch, cfg, denom)
         return loss
     # sparse: logits[..., 0] for c=1, logits[..., 1] for c=0

@@ -23,13 +23,16 @@ from icee_bo.errors import InputError
 __all__ = ["METHODS", "make_method", "initial_indices", "regret_curves", "run_one", "run_all", "read_records", "run_key"]
 
 METHODS = ("icee-greedy", "icee-sample", "icee-greedy-pi", "icee-greedy-ei", "icee-sample-pi", "icee-sample-ei",
+           "icee-greedy-fast", "icee-greedy-exact",
            "gp-ei", "gp-pi", "gp-ucb", "gp-ts", "random", "oracle-pi", "oracle-ei", "oracle-ucb", "oracle-ts")
 
 
 def make_method(name: str, model: str | None = None, task=None):
     """A proposer by name.
 
-    ``icee-<mode>`` uses the model's default acquisition, ``icee-<mode>-<pi|ei>`` a given one;
+    ``icee-<mode>`` uses the model's default acquisition and candidate path, ``icee-<mode>-<pi|ei>``
+    a given acquisition, ``icee-greedy-fast`` the cascade (``shortlist="auto"``) and
+    ``icee-greedy-exact`` the full model on every candidate (``shortlist=None``);
     ``model`` is an ICEE checkpoint folder (default: the shipped model). ``oracle-*`` need a
     gp-prior ``task`` (its true hyperparameters).
 
@@ -42,7 +45,9 @@ def make_method(name: str, model: str | None = None, task=None):
         from icee_bo.optimizer import Optimizer
 
         parts = name.split("-")
-        return Optimizer(model=model, mode=parts[1], acquisition=parts[2] if len(parts) > 2 else None)
+        path = {"fast": {"shortlist": "auto"}, "exact": {"shortlist": None}}.get(parts[-1], {})
+        acq = parts[2] if len(parts) > 2 and parts[2] in ("pi", "ei") else None
+        return Optimizer(model=model, mode=parts[1], acquisition=acq, **path)
     if name.startswith("oracle-"):
         from icee_bo.baselines.oracle import OracleGP
 

@@ -6,7 +6,7 @@ import time
 
 import numpy as np
 
-__all__ = ["time_decisions", "decision_breakdown", "growth_exponent"]
+__all__ = ["time_decisions", "decision_breakdown", "growth_exponent", "campaign_decision_time"]
 
 
 def time_decisions(method, n: int, t: int, d: int = 2, repeats: int = 5, seed: int = 0) -> float:
@@ -49,16 +49,30 @@ def decision_breakdown(optimizer, n: int, t: int, d: int = 2, repeats: int = 5, 
     excluded = torch.zeros(1, n, dtype=torch.bool)
     excluded[0, index[0]] = True
     gen = torch.Generator().manual_seed(0)
-    out = {"encode": [], "candidates": [], "select": []}
+    out: dict = {}
     for _ in range(repeats + 1):
         parts: dict = {}
         scores = state.log_scores(index, yh, timings=parts)  # the decision routine itself, timed inside
         t0 = time.perf_counter()
         choose(scores, excluded, "greedy", gen)
         parts["select"] = time.perf_counter() - t0
-        for k in out:
-            out[k].append(parts[k])
+        for k, v in parts.items():  # encode, [screen (cascade),] candidates, select
+            out.setdefault(k, []).append(v)
     return {k: float(np.median(v[1:])) for k, v in out.items()}
+
+
+def campaign_decision_time(method, n: int, steps: int = 100, d: int = 2, seed: int = 0) -> dict:
+    """Total and median decision seconds of one ``steps``-evaluation campaign over ``n`` random
+    candidates (a cheap quadratic objective; preparation of the candidates counted separately)."""
+    rng = np.random.default_rng(seed)
+    X = rng.random((n, d))
+    f = ((X - 0.3) ** 2).sum(1)
+    t0 = time.perf_counter()
+    res = method.minimize(lambda i: float(f[i]), X, budget=steps, seed=seed, by_index=True)
+    wall = time.perf_counter() - t0
+    st = res.step_times
+    return {"n": n, "steps": steps, "d": d, "decision_total_s": float(st.sum()), "decision_median_s": float(np.median(st[1:])),
+            "wall_s": wall}
 
 
 def growth_exponent(xs, ys) -> float:

@@ -182,8 +182,8 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
         if variant not in GP_VARIANTS:
             raise InputError(f"Unknown gp-prior variant {variant!r}; valid variants are {sorted(GP_VARIANTS)}")
         for d in dims:
-            if not 1 <= d <= 8:
-                raise InputError(f"gp-prior dimensions must be in [1, 8], got {d}")
+            if not 1 <= d <= 16:
+                raise InputError(f"gp-prior dimensions must be in [1, 16], got {d}")
         return [{"kind": "gp", "d": int(d), "n": int(n), "k": k, "variant": variant} for d in dims for k in range(count)]
     if suite == "synthetic":
         names = list(functions) if functions else list(SYNTHETIC)
