@@ -78,6 +78,10 @@ CASES = {
     "option-unknown": (lambda m, t: Optimizer(model=m, mode="best"), InputError),
     "acquisition-unavailable": (lambda m, t: Optimizer(model=m, acquisition="ei"), InputError),
     "chunk-nonpositive": (lambda m, t: Optimizer(model=m, chunk=-1), InputError),
+    "shortlist-bad": (lambda m, t: Optimizer(model=m, shortlist=64), InputError),  # the tiny model has no first stage
+    "categorical-unknown-column": (lambda m, t: _opt(m).minimize(f, X, budget=3, categorical=[7]), InputError),
+    "categorical-and-log": (lambda m, t: Campaign(np.abs(X) + 1, optimizer=RandomSearch(), log=[0], categorical=[0]),
+                            InputError),
     "f-raises": (lambda m, t: _opt(m).minimize(_raise(OSError("disk")), X, budget=3), EvaluationError),
     "f-nonfinite": (lambda m, t: _opt(m).minimize(lambda x: float("inf"), X, budget=3), EvaluationError),
     "f-not-a-number": (lambda m, t: _opt(m).minimize(lambda x: "high", X, budget=3), EvaluationError),
