@@ -1,6 +1,10 @@
-"""The v2 headline table: ICEE (greedy, default acquisition) against GP-EI, with ratios, per suite.
+"""The headline table: ICEE (greedy, default acquisition) against GP-EI, with ratios, per suite.
 
     python benchmarks/headline.py benchmarks/results/v2 > benchmarks/results/v2/headline.md
+    python benchmarks/headline.py benchmarks/results/v3 icee-greedy icee-greedy-exact > benchmarks/results/v3/headline.md
+
+Further arguments name the ICEE methods to tabulate (default ``icee-greedy``); suites without
+runs are left out.
 """
 
 from __future__ import annotations
@@ -16,10 +20,13 @@ SUITES = [("gp-prior-d2", "GP prior d=2, 50 functions", "regret", (10, 25, 50)),
           ("gp-prior-d4", "GP prior d=4, 30 functions", "regret", (10, 25, 50)),
           ("gp-prior-d6", "GP prior d=6, 30 functions", "regret", (10, 25, 50)),
           ("gp-prior-d8", "GP prior d=8, 30 functions", "regret", (10, 25, 50)),
+          ("gp-prior-d12", "GP prior d=12, 20 functions", "regret", (10, 25, 50)),
           ("synthetic-all-dims", "27 BoTorch tasks x 5 seeds", "regret", (10, 25, 50)),
           ("hpobench", "HPOBench MLP, 8 x 5 (scale-free)", "scale_free", (10, 25, 50, 100)),
           ("fcnet", "FCNet, 4 x 5 (scale-free)", "scale_free", (10, 25, 50, 100)),
-          ("nasbench201", "NAS-Bench-201, 3 x 5 (scale-free)", "scale_free", (10, 25, 50, 100))]
+          ("nasbench201", "NAS-Bench-201, 3 x 5 (scale-free)", "scale_free", (10, 25, 50, 100)),
+          ("hpobench-noisy", "HPOBench MLP noisy, 8 x 3 (scale-free)", "scale_free", (10, 25, 50, 100)),
+          ("fcnet-noisy", "FCNet noisy, 4 x 3 (scale-free)", "scale_free", (10, 25, 50, 100))]
 
 
 def _mean(recs, method, metric, b):
@@ -37,25 +44,28 @@ def _rank(recs, a, b, budget, metric):
     return float(np.mean(ra)) if ra else float("nan")
 
 
-def main(root: str) -> str:
-    out = ["| suite | budgets | ICEE | GP-EI | ICEE / GP-EI | random | mean rank ICEE vs GP-EI (last budget) |",
-           "|---|---|---|---|---|---|---|"]
+def main(root: str, icee_methods: tuple[str, ...] = ("icee-greedy",)) -> str:
+    out = ["| suite | ICEE method | budgets | ICEE | GP-EI | ICEE / GP-EI | random | ICEE / random "
+           "| mean rank ICEE vs GP-EI (last budget) |", "|---|---|---|---|---|---|---|---|---|"]
     for folder, label, metric, budgets in SUITES:
         p = Path(root) / folder
         if not (p / "runs.jsonl").is_file():
             continue
         recs = [r for r in read_records(p) if r.get("status") == "ok"]
-        ic = [_mean(recs, "icee-greedy", metric, b)[0] for b in budgets]
         gp = [_mean(recs, "gp-ei", metric, b)[0] for b in budgets]
         rnd = [_mean(recs, "random", metric, b)[0] for b in budgets]
         f = lambda v: " / ".join(f"{x:.4f}" for x in v)
-        ratio = " / ".join(f"{a / b:.2f}" if b > 0 else "-" for a, b in zip(ic, gp))
-        out.append(f"| {label} | {'/'.join(map(str, budgets))} | {f(ic)} | {f(gp)} | {ratio} | {f(rnd)} | "
-                   f"{_rank(recs, 'icee-greedy', 'gp-ei', budgets[-1], metric):.2f} |")
+        for m in icee_methods:
+            ic = [_mean(recs, m, metric, b)[0] for b in budgets]
+            if all(np.isnan(ic)):
+                continue
+            ratio = lambda ref: " / ".join(f"{a / b:.2f}" if b > 0 else "-" for a, b in zip(ic, ref))
+            out.append(f"| {label} | {m} | {'/'.join(map(str, budgets))} | {f(ic)} | {f(gp)} | {ratio(gp)} | {f(rnd)} | "
+                       f"{ratio(rnd)} | {_rank(recs, m, 'gp-ei', budgets[-1], metric):.2f} |")
     return "\n".join(out) + "\n"
 
 
-def oracle_table(root: str, budgets=(10, 25, 50)) -> str:
+def oracle_table(root: str, budgets=(10, 25, 50), icee_methods: tuple[str, ...] = ("icee-greedy", "icee-greedy-pi")) -> str:
     """ICEE's two heads against the exact-posterior oracles (true hyperparameters) and GP-EI."""
     out = ["| d | method | " + " | ".join(f"@{b}" for b in budgets) + " |", "|---|---|" + "---|" * len(budgets)]
     for d in (2, 4, 6, 8):
@@ -64,15 +74,17 @@ def oracle_table(root: str, budgets=(10, 25, 50)) -> str:
             continue
         recs = [r for r in read_records(p) if r.get("status") == "ok"]
         rows = {m: [_mean(recs, m, "regret", b)[0] for b in budgets]
-                for m in ("icee-greedy", "icee-greedy-pi", "gp-ei", "oracle-pi", "oracle-ei", "oracle-ucb")}
+                for m in (*icee_methods, "gp-ei", "oracle-pi", "oracle-ei", "oracle-ucb")}
+        rows = {m: v for m, v in rows.items() if not all(np.isnan(v))}
         best = [min(rows[m][k] for m in ("oracle-pi", "oracle-ei", "oracle-ucb")) for k in range(len(budgets))]
         for m, v in rows.items():
             out.append(f"| {d} | {m} | " + " | ".join(f"{x:.4f}" for x in v) + " |")
-        out.append(f"| {d} | ICEE / best oracle | " + " | ".join(f"{a / b:.2f}" if b > 0 else "-"
-                                                             for a, b in zip(rows["icee-greedy"], best)) + " |")
+        out.append(f"| {d} | {icee_methods[0]} / best oracle | " + " | ".join(f"{a / b:.2f}" if b > 0 else "-"
+                                                                      for a, b in zip(rows[icee_methods[0]], best)) + " |")
     return "\n".join(out) + "\n"
 
 
 if __name__ == "__main__":
-    print(main(sys.argv[1]))
-    print(oracle_table(sys.argv[1]))
+    names = tuple(sys.argv[2:]) or ("icee-greedy",)
+    print(main(sys.argv[1], names))
+    print(oracle_table(sys.argv[1], icee_methods=names if len(sys.argv) > 2 else ("icee-greedy", "icee-greedy-pi")))
