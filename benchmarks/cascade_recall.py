@@ -46,7 +46,7 @@ def recall_run(opt: Optimizer, task, seed: int, budget: int) -> dict:
             full = state.log_scores(idx, yt)[0]
             xh = state.x[:, idx[0]]
             mem, km = m.encode_history(xh, yt, torch.ones_like(yt, dtype=torch.bool), state.d, state.cat)
-            first = m.log_policy(m.score_screen(c, state.x, mem, km, xh, state.d, state.cat), opt.acquisition)[0]
+            first = m.log_policy(m.score_screen(c, state.x, mem, km, xh, state.d, state.cat, yt), opt.acquisition)[0]
             full[idx[0]] = -math.inf
             first[idx[0]] = -math.inf
             a = int(full.argmax())

@@ -55,6 +55,11 @@ class TrainConfig:
         checkpoint_every_s: seconds between checkpoints.
         init_from: a model folder to start from (:func:`icee_bo.warm_start.warm_start`: its
             weights where the architectures agree), or ``""`` for a fresh initialisation.
+        train_only: ``""`` (train every weight) or ``"screen"``: train only the first-stage scorer,
+            every other weight frozen at ``init_from``'s (the first stage reads a detached history
+            encoding, so this is what joint training does to it, at a fraction of the cost), and
+            validate the cascade (shortlist ``val_shortlist``) instead of the full path.
+        val_shortlist: the cascade's shortlist in ``train_only = "screen"`` validation.
     """
 
     prior: GPPriorConfig = field(default_factory=GPPriorConfig)
@@ -82,6 +87,8 @@ class TrainConfig:
     val_budget: int = 50
     checkpoint_every_s: float = 180.0
     init_from: str = ""
+    train_only: str = ""
+    val_shortlist: int = 16
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -112,6 +119,12 @@ class TrainConfig:
             raise ConfigError(f"Need lr > 0, 0 <= min_lr_ratio <= 1, warmup >= 0; got {self.lr=}, {self.min_lr_ratio=}, {self.warmup=}")
         if self.grad_clip <= 0 or self.weight_decay < 0:
             raise ConfigError(f"Need grad_clip > 0 and weight_decay >= 0, got {self.grad_clip=}, {self.weight_decay=}")
+        if self.train_only not in ("", "screen"):
+            raise ConfigError(f"train_only must be '' or 'screen', got {self.train_only!r}")
+        if self.train_only == "screen" and not (self.model.screen and self.init_from and self.objective == "dense"):
+            raise ConfigError("train_only = 'screen' needs model.screen = true, init_from and the dense objective")
+        if not 1 <= self.val_shortlist <= self.val_n:
+            raise ConfigError(f"val_shortlist must be in [1, val_n={self.val_n}], got {self.val_shortlist}")
         if self.model.d_max != self.prior.pad_to:
             raise ConfigError(f"model.d_max ({self.model.d_max}) must equal prior.pad_to ({self.prior.pad_to})")
         if (self.model.score_rule == "logsigmoid") != (self.objective == "dense"):

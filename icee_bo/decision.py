@@ -201,7 +201,8 @@ class CandidateScorer:
                 q_aug, c1 = self.c
                 for s in range(0, self.n, step):
                     sl = slice(s, s + step)
-                    logits = m.score_screen((q_aug[:, :, sl], c1[:, sl]), self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
+                    logits = m.score_screen((q_aug[:, :, sl], c1[:, sl]), self.x[:, sl], memory, key_mask, xh, self.d,
+                                            self.cat, y)
                     out[:, sl] = m.log_policy(logits, self.acquisition)
                 first = out if index is None else out.scatter(1, torch.as_tensor(index, device=dev), -math.inf)
                 top = torch.topk(first, self.shortlist, dim=1).indices  # (B, K)

@@ -78,6 +78,9 @@ class ModelConfig:
         screen: the model has a first-stage scorer (:class:`Screen`): a narrow
             distance-attention reader of the encoded history that scores a candidate in a few
             thousand multiply-adds, trained on the same targets, for cascades over large sets.
+        screen_heads: attention heads of the first stage.
+        screen_keys: the first stage reads the null token and the ``screen_keys`` best-valued
+            history points only (0: every point), which bounds its cost for long histories.
         ei_head: the second output estimates expected improvement (dense objective only).
         ei_output: how that output maps to EI: ``"softplus"`` (``EI = softplus(o)``, trained by
             squared error on the improvement) or ``"log"`` (``EI = exp(o)``: ``o`` is log EI,
@@ -100,13 +103,17 @@ class ModelConfig:
     acquisition: str = "pi"
     categorical: bool = False
     screen: bool = False
+    screen_heads: int = 4
+    screen_keys: int = 0
 
     def __post_init__(self) -> None:
         if self.width % self.heads:
             raise ConfigError(f"width must be divisible by heads, got {self.width=}, {self.heads=}")
         if self.score_rule not in SCORE_RULES:
             raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
-        for name in ("d_max", "width", "heads", "history_layers", "candidate_layers", "mlp_ratio"):
+        if self.screen_keys < 0:
+            raise ConfigError(f"screen_keys must be >= 0, got {self.screen_keys}")
+        for name in ("d_max", "width", "heads", "history_layers", "candidate_layers", "mlp_ratio", "screen_heads"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.value_features not in VALUE_FEATURES:
@@ -388,7 +395,7 @@ class ICEEModel(nn.Module):
         self.cand_blocks = nn.ModuleList(Block(cfg) for _ in range(cfg.candidate_layers))
         self.ln_out = nn.LayerNorm(w)
         self.head = nn.Linear(w, 2)
-        self.screen = Screen(w) if cfg.screen else None
+        self.screen = Screen(w, heads=cfg.screen_heads) if cfg.screen else None
 
     def _inputs(self, x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor:
         # (S, n, D) coordinates -> (S, n, 2D or 3D) with the active-dimension mask [and categorical flags]
@@ -477,11 +484,25 @@ class ICEEModel(nn.Module):
 
     def score_screen(self, cache: tuple[torch.Tensor, torch.Tensor], xc: torch.Tensor, memory: torch.Tensor,
                      key_mask: torch.Tensor | None, xh: torch.Tensor, d: torch.Tensor,
-                     cat: torch.Tensor | None = None) -> torch.Tensor:
+                     cat: torch.Tensor | None = None, yh: torch.Tensor | None = None,
+                     valid: torch.Tensor | None = None) -> torch.Tensor:
         """First-stage outputs ``(S, Q, 2)`` (read by :meth:`log_policy` like :meth:`score`'s), from
-        :meth:`screen_features` ``cache`` of the candidates ``xc`` and the same history encoding."""
+        :meth:`screen_features` ``cache`` of the candidates ``xc`` and the same history encoding.
+        With ``cfg.screen_keys = m > 0`` the values ``yh`` ``(S, T)`` (and ``valid``) are needed: only
+        the null token and the m best valid history points are read."""
         if self.screen is None:
             raise ConfigError("This model has no first-stage scorer (cfg.screen is False)")
+        m = self.cfg.screen_keys
+        if m and xh.shape[1] > m:
+            if yh is None:
+                raise ConfigError("screen_keys > 0 needs the history values yh")
+            key = yh if valid is None else torch.where(valid, yh, math.inf)
+            keep = torch.topk(key, m, dim=1, largest=False).indices  # (S, m): the m best points
+            xh = torch.gather(xh, 1, keep.unsqueeze(-1).expand(-1, -1, xh.shape[-1]))
+            tok = torch.cat([torch.zeros_like(keep[:, :1]), keep + 1], 1)  # the null token and the kept ones
+            memory = torch.gather(memory, 1, tok.unsqueeze(-1).expand(-1, -1, memory.shape[-1]))
+            if key_mask is not None:
+                key_mask = torch.gather(key_mask, 3, tok.view(tok.shape[0], 1, 1, -1))
         return self.screen.forward_cached(*cache, memory, _positions(xh, d, cat), key_mask, _mismatch(xc, xh, d, cat))
 
     def log_policy(self, logits: torch.Tensor, acquisition: str = "pi") -> torch.Tensor:

@@ -81,6 +81,13 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
     on a detached history encoding and candidate embedding, so the full model's gradient is
     unchanged by it.
     """
+    if cfg.train_only == "screen":  # the rest is frozen: its forward pass needs no graph
+        with torch.no_grad():
+            memory, key_mask = model.encode_history(batch.xh, batch.yh, batch.valid, batch.d, batch.cat)
+            q = model.embed_candidates(batch.xq, batch.d, batch.cat)
+        cache = model.screen_features(q, batch.xq, batch.d, batch.cat)
+        first = model.score_screen(cache, batch.xq, memory, key_mask, batch.xh, batch.d, batch.cat, batch.yh, batch.valid)
+        return _dense_loss(model, first, batch, cfg, denom)
     memory, key_mask = model.encode_history(batch.xh, batch.yh, batch.valid, batch.d, batch.cat)
     q = model.embed_candidates(batch.xq, batch.d, batch.cat)
     logits = model.score(q, batch.xq, memory, key_mask, batch.xh, batch.d, batch.cat)  # (S, Q, 2)
@@ -88,7 +95,8 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
         loss = _dense_loss(model, logits, batch, cfg, denom)
         if model.screen is not None:
             cache = model.screen_features(q.detach(), batch.xq, batch.d, batch.cat)
-            first = model.score_screen(cache, batch.xq, memory.detach(), key_mask, batch.xh, batch.d, batch.cat)
+            first = model.score_screen(cache, batch.xq, memory.detach(), key_mask, batch.xh, batch.d, batch.cat,
+                                       batch.yh, batch.valid)
             loss = loss + _dense_loss(model, first, batch, cfg, denom)
         return loss
     # sparse: logits[..., 0] for c=1, logits[..., 1] for c=0
@@ -98,8 +106,10 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
 
 
 def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | None = None,
-                   acquisition: str = "pi", mode: str = "greedy") -> float:
+                   acquisition: str = "pi", mode: str = "greedy", shortlist: int | None = None) -> float:
     """Mean normalised regret over budgets 5..``cfg.val_budget`` (area under the regret curve).
+
+    ``shortlist``: decide through the cascade with this shortlist (None: the full model everywhere).
 
     A fixed set of ``cfg.val_tasks`` tasks with ``cfg.val_n`` candidates each, from a stream no
     training step uses (from ``sampler`` if given, else the GP prior ``cfg.prior``); the
@@ -120,7 +130,7 @@ def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | No
         tasks = sampler(cfg.val_tasks, cfg.val_n, gen)
     n = tasks.x.shape[1]
     B = tasks.x.shape[0]
-    scorer = CandidateScorer(model, tasks.x, d=tasks.d, acquisition=acquisition, cat=tasks.cat)
+    scorer = CandidateScorer(model, tasks.x, d=tasks.d, acquisition=acquisition, cat=tasks.cat, shortlist=shortlist)
     first = torch.randint(0, n, (B, 1), generator=gen)
     index = first
     excluded = torch.zeros(B, n, dtype=torch.bool).scatter_(1, first, True)
@@ -242,8 +252,11 @@ def train(
     net = _Objective(model, cfg)
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(net, device_ids=[dev.index] if dev.type == "cuda" else None)
-    decay = [p for n_, p in model.named_parameters() if p.ndim >= 2]
-    no_decay = [p for n_, p in model.named_parameters() if p.ndim < 2]
+    trained = [(n_, p) for n_, p in model.named_parameters() if not cfg.train_only or n_.startswith(cfg.train_only + ".")]
+    for n_, p in model.named_parameters():
+        p.requires_grad_(any(p is q for _, q in trained))
+    decay = [p for n_, p in trained if p.ndim >= 2]
+    no_decay = [p for n_, p in trained if p.ndim < 2]
     opt = torch.optim.AdamW(
         [{"params": decay, "weight_decay": cfg.weight_decay}, {"params": no_decay, "weight_decay": 0.0}], lr=cfg.lr
     )
@@ -287,7 +300,9 @@ def train(
     autocast = torch.autocast("cuda", dtype=torch.bfloat16) if dev.type == "cuda" else torch.autocast("cpu", enabled=False)
     def validate(done: int, record: dict | None) -> dict:
         nonlocal best_val, last_val_step
-        aucs = {a: validation_auc(model, cfg, sampler=val_sampler, acquisition=a) for a in model.cfg.acquisitions}
+        short = cfg.val_shortlist if cfg.train_only == "screen" else None
+        aucs = {a: validation_auc(model, cfg, sampler=val_sampler, acquisition=a, shortlist=short)
+                for a in model.cfg.acquisitions}
         val = aucs[model.cfg.acquisition]
         last_val_step = done
         if val < best_val:

@@ -155,7 +155,7 @@ def test_cascade_with_a_long_shortlist_is_the_exact_path_and_a_short_one_stays_i
     with torch.inference_mode():
         first = m.log_policy(m.score_screen(sc.c, sc.x, *m.encode_history(sc.x[:, idx[0]], y.double(),
                                                                          torch.ones_like(y, dtype=torch.bool), sc.d, sc.cat),
-                                            sc.x[:, idx[0]], sc.d, sc.cat), sc.acquisition)
+                                            sc.x[:, idx[0]], sc.d, sc.cat, y.double()), sc.acquisition)
     first = first.clone()  # a normal tensor, outside inference mode
     first[0, idx[0]] = -float("inf")
     short = torch.topk(first, 32, dim=1).indices[0]
