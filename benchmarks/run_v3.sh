@@ -64,3 +64,4 @@ python benchmarks/cascade_recall.py --dims 8 --tasks 20 --out $V/cascade-recall-
 python benchmarks/cascade_recall.py --suite hpobench --seeds 0 1 --budget 100 --out $V/cascade-recall-hpobench.json
 python benchmarks/headline.py $V icee-greedy icee-greedy-exact icee-greedy-fast > $V/headline.md
 python benchmarks/invariance.py $V/gp-prior-d2 $V/gp-prior-d2-log $V/gp-prior-d2-power > $V/invariance.md
+python benchmarks/batched_campaigns.py --bs 1 64 1024 --n 1024 --t 50 --out $V/batched-cpu.json

@@ -32,3 +32,19 @@ def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
             r = RandomSearch().minimize(f, task.X, budget=budget, seed=s, initial_indices=init, by_index=True)
             rand.append(regret_curves(task.values, r.indices)[0][-1])
     assert np.mean(icee) < 0.5 * np.mean(rand), (np.mean(icee), np.mean(rand))
+
+
+def test_shipped_model_decisions_are_invariant_to_increasing_transforms():
+    # rank-only value features: log, power and exponential views of the objective are one problem
+    task = make_task(build_tasks("gp-prior", dims=(3,), n=512, count=1)[0])
+    v = task.values - task.values.min() + 1e-3
+    init = initial_indices(task.name, len(task.X), 0)
+    runs = [Optimizer().minimize(lambda i: float(g(v[i])), task.X, budget=25, seed=0, initial_indices=init,
+                                 by_index=True).indices
+            for g in (lambda u: u, np.log, lambda u: u ** 4, lambda u: np.exp(5 * u))]
+    assert all(np.array_equal(r, runs[0]) for r in runs[1:])
+
+
+def test_shipped_model_reads_16_dimensions_and_categorical_flags():
+    cfg = Optimizer().model.cfg
+    assert cfg.d_max >= 16 and cfg.categorical and cfg.screen
