@@ -60,6 +60,10 @@ class TrainConfig:
             encoding, so this is what joint training does to it, at a fraction of the cost), and
             validate the cascade (shortlist ``val_shortlist``) instead of the full path.
         val_shortlist: the cascade's shortlist in ``train_only = "screen"`` validation.
+        screen_target: what the first stage learns: ``"labels"`` (the same targets as the full
+            model) or ``"distill"`` (the full model's own two outputs on the same queries: the PI
+            logit by squared error, log EI by Huber error; deterministic targets, and the ranking the
+            cascade must reproduce).
     """
 
     prior: GPPriorConfig = field(default_factory=GPPriorConfig)
@@ -89,6 +93,7 @@ class TrainConfig:
     init_from: str = ""
     train_only: str = ""
     val_shortlist: int = 16
+    screen_target: str = "labels"
 
     def __post_init__(self) -> None:
         if self.objective not in OBJECTIVES:
@@ -123,6 +128,10 @@ class TrainConfig:
             raise ConfigError(f"train_only must be '' or 'screen', got {self.train_only!r}")
         if self.train_only == "screen" and not (self.model.screen and self.init_from and self.objective == "dense"):
             raise ConfigError("train_only = 'screen' needs model.screen = true, init_from and the dense objective")
+        if self.screen_target not in ("labels", "distill"):
+            raise ConfigError(f"screen_target must be 'labels' or 'distill', got {self.screen_target!r}")
+        if self.screen_target == "distill" and self.train_only != "screen":
+            raise ConfigError("screen_target = 'distill' needs train_only = 'screen' (a trained full model to copy)")
         if not 1 <= self.val_shortlist <= self.val_n:
             raise ConfigError(f"val_shortlist must be in [1, val_n={self.val_n}], got {self.val_shortlist}")
         if self.model.d_max != self.prior.pad_to:

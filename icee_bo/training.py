@@ -85,9 +85,16 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> 
         with torch.no_grad():
             memory, key_mask = model.encode_history(batch.xh, batch.yh, batch.valid, batch.d, batch.cat)
             q = model.embed_candidates(batch.xq, batch.d, batch.cat)
+            teacher = model.score(q, batch.xq, memory, key_mask, batch.xh, batch.d, batch.cat) \
+                if cfg.screen_target == "distill" else None
         cache = model.screen_features(q, batch.xq, batch.d, batch.cat)
         first = model.score_screen(cache, batch.xq, memory, key_mask, batch.xh, batch.d, batch.cat, batch.yh, batch.valid)
-        return _dense_loss(model, first, batch, cfg, denom)
+        if teacher is None:
+            return _dense_loss(model, first, batch, cfg, denom)
+        Q = teacher.shape[1]
+        err = (first[..., 0] - teacher[..., 0]).square() + F.smooth_l1_loss(first[..., 1], teacher[..., 1],
+                                                                             reduction="none", beta=1.0)
+        return (err * batch.q_valid).sum() / (denom * Q)
     memory, key_mask = model.encode_history(batch.xh, batch.yh, batch.valid, batch.d, batch.cat)
     q = model.embed_candidates(batch.xq, batch.d, batch.cat)
     logits = model.score(q, batch.xq, memory, key_mask, batch.xh, batch.d, batch.cat)  # (S, Q, 2)
