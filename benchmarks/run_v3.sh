@@ -22,12 +22,13 @@ for line in open(sys.argv[1]):
         print(line, end='')" "$1/runs.jsonl" > "$2/runs.jsonl"
 }
 J="--jobs 2 --no-progress"
-ICEE="icee-greedy-exact icee-greedy-fast"
+ICEE="icee-greedy icee-greedy-fast"  # icee-greedy: the default, the exact path
 mkdir -p $V
 # timing first, on the quiet machine: ICEE's exact path and cascade beside GP-EI (one process)
-icee-bo scale --methods icee-greedy-exact icee-greedy-fast gp-ei --ns 1024 10000 100000 1000000 --ts 50 100 \
-  --campaign-n 100000 --campaign-steps 100 --out $V/scale-d2.json
-icee-bo scale --methods icee-greedy-exact icee-greedy-fast gp-ei --d 8 --ns 1024 100000 --ts 50 100 --out $V/scale-d8.json
+icee-bo scale --methods icee-greedy-exact icee-greedy-fast gp-ei --ns 1024 10000 100000 --ts 50 --t 50 --out $V/scale-d2-t50.json
+icee-bo scale --methods icee-greedy-exact icee-greedy-fast gp-ei --ns 100000 1000000 --ts 100 --t 100 --n 1024 --repeats 3 \
+  --campaign-n 100000 --campaign-steps 100 --out $V/scale-d2-t100.json
+icee-bo scale --methods icee-greedy-exact icee-greedy-fast gp-ei --d 8 --ns 1024 100000 --ts 50 --t 50 --out $V/scale-d8.json
 # GP prior, N = 1024, budget 50
 for d in 2 4 6 8; do
   n=30; [ $d = 2 ] && n=50
@@ -36,7 +37,7 @@ for d in 2 4 6 8; do
     --methods $ICEE gp-ei random $ORACLES || echo "(some runs failed; see runs.jsonl)"
 done
 # beyond the v2 model's d_max
-icee-bo bench --suite gp-prior --dims 12 --tasks 20 --budget 50 --out $V/gp-prior-d12 $J \
+icee-bo bench --suite gp-prior --dims 12 --tasks 10 --budget 50 --out $V/gp-prior-d12 $J \
   --methods icee-greedy gp-ei random || echo "(some runs failed; see runs.jsonl)"
 # the same 2-D functions observed through a log and a 4th power (regret on the original values)
 for v in log power; do

@@ -145,7 +145,7 @@ def load_model(folder: str | os.PathLike | None = None, device: str | torch.devi
     Example:
         >>> from icee_bo import load_model
         >>> load_model().cfg.d_max
-        8
+        16
     """
     folder = Path(folder) if folder is not None else default_model_path()
     cfg = read_config(folder)

@@ -338,7 +338,7 @@ class Optimizer(MinimizeMixin):
         >>> from icee_bo import Optimizer
         >>> opt = Optimizer(mode="greedy")
         >>> opt.d_max
-        8
+        16
     """
 
     def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,
