@@ -52,6 +52,13 @@ def main(root: str, icee_methods: tuple[str, ...] = ("icee-greedy",)) -> str:
         if not (p / "runs.jsonl").is_file():
             continue
         recs = [r for r in read_records(p) if r.get("status") == "ok"]
+        # paired: only the (task, seed) runs that GP-EI, random and every listed ICEE method finished
+        have = {}
+        for r in recs:
+            have.setdefault((r["task"], r["seed"]), set()).add(r["method"])
+        need = {"gp-ei", "random"} | {m for m in icee_methods if any(m in v for v in have.values())}
+        keep = {k for k, v in have.items() if need <= v}
+        recs = [r for r in recs if (r["task"], r["seed"]) in keep]
         gp = [_mean(recs, "gp-ei", metric, b)[0] for b in budgets]
         rnd = [_mean(recs, "random", metric, b)[0] for b in budgets]
         f = lambda v: " / ".join(f"{x:.4f}" for x in v)
@@ -60,7 +67,7 @@ def main(root: str, icee_methods: tuple[str, ...] = ("icee-greedy",)) -> str:
             if all(np.isnan(ic)):
                 continue
             ratio = lambda ref: " / ".join(f"{a / b:.2f}" if b > 0 else "-" for a, b in zip(ic, ref))
-            out.append(f"| {label} | {m} | {'/'.join(map(str, budgets))} | {f(ic)} | {f(gp)} | {ratio(gp)} | {f(rnd)} | "
+            out.append(f"| {label} ({len(keep)} runs) | {m} | {'/'.join(map(str, budgets))} | {f(ic)} | {f(gp)} | {ratio(gp)} | {f(rnd)} | "
                        f"{ratio(rnd)} | {_rank(recs, m, 'gp-ei', budgets[-1], metric):.2f} |")
     return "\n".join(out) + "\n"
 

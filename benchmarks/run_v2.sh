@@ -10,18 +10,8 @@
 # after evaluation 69 and 95, from the float64 standardisation now done before BoTorch's).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-R=benchmarks/results
+source benchmarks/common.sh
 V=$R/v2
-ORACLES="oracle-pi oracle-ei oracle-ucb"
-seed_from() {  # copy the non-ICEE runs of a v1 folder into a v2 folder
-  mkdir -p "$2"; [ -f "$2/runs.jsonl" ] || python -c "
-import json, sys
-for line in open(sys.argv[1]):
-    r = json.loads(line)
-    if not r['method'].startswith('icee'):
-        print(line, end='')" "$1/runs.jsonl" > "$2/runs.jsonl"
-}
-J="--jobs 2 --no-progress"
 mkdir -p $V
 # timing first, on the quiet machine: ICEE beside GP-EI (one process), then ICEE with 1 and 2 threads
 icee-bo scale --methods icee-greedy gp-ei --ns 100 1000 10000 100000 --ts 10 50 100 200 --out $V/scale.json

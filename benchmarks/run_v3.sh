@@ -10,18 +10,8 @@
 # reads the 9 hyperparameters as 9 columns, 3 of them flagged categorical.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-R=benchmarks/results
+source benchmarks/common.sh
 V=$R/v3
-ORACLES="oracle-pi oracle-ei oracle-ucb"
-seed_from() {  # copy the non-ICEE runs of a v2 folder into a v3 folder
-  mkdir -p "$2"; [ -f "$2/runs.jsonl" ] || python -c "
-import json, sys
-for line in open(sys.argv[1]):
-    r = json.loads(line)
-    if not r['method'].startswith('icee'):
-        print(line, end='')" "$1/runs.jsonl" > "$2/runs.jsonl"
-}
-J="--jobs 2 --no-progress"
 ICEE="icee-greedy icee-greedy-fast"  # icee-greedy: the default, the exact path
 mkdir -p $V
 # timing first, on the quiet machine: ICEE's exact path and cascade beside GP-EI (one process)
@@ -53,16 +43,19 @@ for s in hpobench fcnet nasbench201; do
   seed_from $R/v2/$s $V/$s
   icee-bo bench --suite $s --seeds 0 1 2 3 4 --budget 100 --methods $ICEE gp-ei random --out $V/$s $J || echo "(some runs failed; see runs.jsonl)"
 done
-# noisy tables (one table seed per evaluation), 3 seeds; GP-EI and random were run first, by
+# noisy tables (one table seed per evaluation): HPOBench 3 seeds, FCNet 1 seed (GP-EI takes 160 s
+# per FCNet run); GP-EI and random on HPOBench were run first, in the background, by
 #   nice -n 19 icee-bo bench --suite hpobench --noisy --seeds 0 1 2 --budget 100 --methods gp-ei random --out $V/hpobench-noisy
-#   nice -n 19 icee-bo bench --suite fcnet --noisy --seeds 0 1 2 --budget 100 --methods gp-ei random --out $V/fcnet-noisy
-for s in hpobench fcnet; do
-  icee-bo bench --suite $s --noisy --seeds 0 1 2 --budget 100 --methods icee-greedy gp-ei random --out $V/$s-noisy $J || echo "(some runs failed; see runs.jsonl)"
-done
+icee-bo bench --suite hpobench --noisy --seeds 0 1 2 --budget 100 --methods icee-greedy gp-ei random --out $V/hpobench-noisy $J
+icee-bo bench --suite fcnet --noisy --seeds 0 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet-noisy $J
+# the prior mix: held-out validation of v2, v2 read through the v3 inputs, and the v3 run's two checkpoints
+icee-bo train --config configs/ablation/v3-warmstart-4steps.toml --out runs/v3-warmstart-4steps
+python benchmarks/validation_table.py models/v2 runs/v3-warmstart-4steps/best models/v3-main runs/default-v3 > $V/validation.md
 # top-K recall of the cascade's first stage along exact-path runs
 python benchmarks/cascade_recall.py --dims 2 --tasks 20 --out $V/cascade-recall-d2.json
 python benchmarks/cascade_recall.py --dims 8 --tasks 20 --out $V/cascade-recall-d8.json
-python benchmarks/cascade_recall.py --suite hpobench --seeds 0 1 --budget 100 --out $V/cascade-recall-hpobench.json
-python benchmarks/headline.py $V icee-greedy icee-greedy-exact icee-greedy-fast > $V/headline.md
+python benchmarks/cascade_recall.py --suite hpobench --seeds 0 --budget 100 --out $V/cascade-recall-hpobench.json
+python benchmarks/headline.py $V icee-greedy icee-greedy-fast > $V/headline.md
+python benchmarks/speed_table.py $V/scale-d2-t50.json $V/scale-d2-t100.json $V/scale-d8.json > $V/speed.md
 python benchmarks/invariance.py $V/gp-prior-d2 $V/gp-prior-d2-log $V/gp-prior-d2-power > $V/invariance.md
 python benchmarks/batched_campaigns.py --bs 1 64 1024 --n 1024 --t 50 --out $V/batched-cpu.json
