@@ -190,3 +190,26 @@ def test_warm_start_reproduces_the_smaller_model_on_its_inputs():
     a = CandidateScorer(small, x).log_scores(idx, y)
     b = CandidateScorer(big, x).log_scores(idx, y)
     assert torch.allclose(a, b, atol=1e-5)
+
+
+def test_first_stage_training_leaves_the_rest_frozen(tmp_path):
+    from icee_bo.checkpoints import load_model, save_model
+    from icee_bo.config import TrainConfig
+    from icee_bo.errors import ConfigError
+    from icee_bo.training import train
+
+    base = _model(d_max=3)
+    save_model(tmp_path / "base", base)
+    common = dict(prior=GPPriorConfig(d_min=1, d_max=3, pad_to=3), model=base.cfg, steps=3, warmup=1, val_every=3,
+                  val_tasks=4, val_n=24, val_budget=6, n_range=(24, 32), t_max=8, batch_size=4, prefixes=2, queries=8)
+    with pytest.raises(ConfigError, match="train_only"):
+        TrainConfig(**common, train_only="screen")  # no init_from
+    with pytest.raises(ConfigError, match="distill"):
+        TrainConfig(**common, screen_target="distill")  # not train_only
+    cfg = TrainConfig(**common, init_from=str(tmp_path / "base"), train_only="screen", screen_target="distill",
+                      val_shortlist=4)
+    train(cfg, tmp_path / "run", progress=False)
+    after = load_model(tmp_path / "run")
+    a, b = base.state_dict(), after.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a if not k.startswith("screen."))
+    assert any(not torch.equal(a[k], b[k]) for k in a if k.startswith("screen."))
