@@ -26,7 +26,7 @@ SUITES = [("gp-prior-d2", "GP prior d=2, 50 functions", "regret", (10, 25, 50)),
           ("fcnet", "FCNet, 4 x 5 (scale-free)", "scale_free", (10, 25, 50, 100)),
           ("nasbench201", "NAS-Bench-201, 3 x 5 (scale-free)", "scale_free", (10, 25, 50, 100)),
           ("hpobench-noisy", "HPOBench MLP noisy, 8 x 3 (scale-free)", "scale_free", (10, 25, 50, 100)),
-          ("fcnet-noisy", "FCNet noisy, 4 x 1 (scale-free)", "scale_free", (10, 25, 50, 100))]
+          ("fcnet-noisy", "FCNet noisy, 4 x 2 (scale-free)", "scale_free", (10, 25, 50, 100))]
 
 
 def _mean(recs, method, metric, b):

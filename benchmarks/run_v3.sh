@@ -43,11 +43,11 @@ for s in hpobench fcnet nasbench201; do
   seed_from $R/v2/$s $V/$s
   icee-bo bench --suite $s --seeds 0 1 2 3 4 --budget 100 --methods $ICEE gp-ei random --out $V/$s $J || echo "(some runs failed; see runs.jsonl)"
 done
-# noisy tables (one table seed per evaluation): HPOBench 3 seeds, FCNet 1 seed (GP-EI takes 160 s
+# noisy tables (one table seed per evaluation): HPOBench 3 seeds, FCNet 2 seeds (GP-EI takes up to 280 s
 # per FCNet run); GP-EI and random on HPOBench were run first, in the background, by
 #   nice -n 19 icee-bo bench --suite hpobench --noisy --seeds 0 1 2 --budget 100 --methods gp-ei random --out $V/hpobench-noisy
 icee-bo bench --suite hpobench --noisy --seeds 0 1 2 --budget 100 --methods icee-greedy gp-ei random --out $V/hpobench-noisy $J
-icee-bo bench --suite fcnet --noisy --seeds 0 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet-noisy $J
+icee-bo bench --suite fcnet --noisy --seeds 0 1 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet-noisy $J
 # the prior mix: held-out validation of v2, v2 read through the v3 inputs, and the v3 run's two checkpoints
 icee-bo train --config configs/ablation/v3-warmstart-4steps.toml --out runs/v3-warmstart-4steps
 python benchmarks/validation_table.py models/v2 runs/v3-warmstart-4steps/best models/v3-main runs/default-v3 > $V/validation.md
