@@ -28,31 +28,25 @@ KS = (16, 32, 64, 128, 256, 512, 1024, 2048)
 
 def recall_run(opt: Optimizer, task, seed: int, budget: int) -> dict:
     """First-stage ranks of the full model's choices along one exact-path run."""
-    m = opt.model
     X = to_unit_cube(task.X)
     cat = np.zeros(X.shape[1], dtype=bool)
     cat[list(task.categorical)] = True
     state = opt.prepare(X, cat if cat.any() else None)  # exact path: every candidate scored by the full model
-    with torch.inference_mode():
-        c = m.screen_features(state.q, state.x, state.d, state.cat)
     rng = np.random.default_rng([seed, 99])
     index = list(initial_indices(task.design_key or task.name, len(X), seed, 1))
     y = [task.observe(index[0], rng)]
     ranks = []
-    with torch.inference_mode():
-        for _ in range(budget - 1):
-            idx = torch.tensor([index])
-            yt = torch.tensor([y], dtype=torch.float64)
-            full = state.log_scores(idx, yt)[0]
-            xh = state.x[:, idx[0]]
-            mem, km = m.encode_history(xh, yt, torch.ones_like(yt, dtype=torch.bool), state.d, state.cat)
-            first = m.log_policy(m.score_screen(c, state.x, mem, km, xh, state.d, state.cat, yt), opt.acquisition)[0]
-            full[idx[0]] = -math.inf
-            first[idx[0]] = -math.inf
-            a = int(full.argmax())
-            ranks.append(int((first > first[a]).sum()))  # 0 = the first stage's own top choice
-            index.append(a)
-            y.append(task.observe(a, rng))
+    for _ in range(budget - 1):
+        idx = torch.tensor([index])
+        yt = torch.tensor([y], dtype=torch.float64)
+        full = state.log_scores(idx, yt)[0].clone()
+        first = state.first_stage_log_scores(idx, yt)[0].clone()
+        full[idx[0]] = -math.inf
+        first[idx[0]] = -math.inf
+        a = int(full.argmax())
+        ranks.append(int((first > first[a]).sum()))  # 0 = the first stage's own top choice
+        index.append(a)
+        y.append(task.observe(a, rng))
     return {"task": task.name, "seed": seed, "ranks": ranks}
 
 

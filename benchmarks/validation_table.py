@@ -22,7 +22,7 @@ import torch.nn.functional as F
 
 from icee_bo.checkpoints import load_model
 from icee_bo.config import TrainConfig, load_config
-from icee_bo.priors import GPPrior, TaskBatch
+from icee_bo.priors import GPPrior
 from icee_bo.training import validation_auc
 
 

@@ -68,12 +68,11 @@ def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> 
         raise InputError(f"shortlist must be None, 'auto' or a positive integer, got {shortlist!r}")
     if shortlist not in (None, "auto") and not cfg.screen:
         raise InputError("shortlist needs a model with a first-stage scorer (its config has screen = false)")
-    if isinstance(chunk, (bool, np.bool_)) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+    if not _is_int(chunk) or chunk < 1:
         raise InputError(f"chunk must be a positive integer, got {chunk!r}")
     if acquisition not in cfg.acquisitions:
         raise InputError(f"acquisition must be one of {cfg.acquisitions} for this model, got {acquisition!r}")
-    if not (threads is None or threads == "auto" or (isinstance(threads, (int, np.integer))
-                                                     and not isinstance(threads, (bool, np.bool_)) and threads >= 1)):
+    if not (threads is None or threads == "auto" or (_is_int(threads) and threads >= 1)):
         raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
     return (int(chunk), acquisition, threads if threads in (None, "auto") else int(threads),
             shortlist if shortlist in (None, "auto") else int(shortlist))
@@ -145,7 +144,8 @@ class CandidateScorer:
         with intra_op_threads(self.threads), torch.inference_mode():
             self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, width), once per campaign
             # the first stage's candidate features, when it may run
-            self.c = model.screen_features(self.q, self.x, self.d, self.cat) if shortlist is not None and shortlist < N else None
+            self.cascade = shortlist is not None and shortlist < N
+            self.c = model.screen_features(self.q, self.x, self.d, self.cat) if self.cascade else None
 
     @property
     def n(self) -> int:
@@ -167,6 +167,30 @@ class CandidateScorer:
             raise InputError(f"Need index of shape (B, t>=1), got {tuple(index.shape)}")
         xh = torch.gather(self.x, 1, index.unsqueeze(-1).expand(-1, -1, self.x.shape[-1]))  # (B, t, D)
         return self.log_scores_at(xh, y, timings, index)
+
+    def _first_stage(self, out: torch.Tensor, memory, key_mask, xh: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """Fill ``out`` ``(B, N)`` with the first stage's log-scores of every candidate."""
+        m, (q_aug, c1) = self.model, self.c
+        step = min(self.chunk, SCREEN_CHUNK)  # small chunks keep the (h, chunk, t) logits in cache
+        for s in range(0, self.n, step):
+            sl = slice(s, s + step)
+            logits = m.score_screen((q_aug[:, :, sl], c1[:, sl]), self.x[:, sl], memory, key_mask, xh, self.d, self.cat, y)
+            out[:, sl] = m.log_policy(logits, self.acquisition)
+        return out
+
+    def first_stage_log_scores(self, index: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        """``(B, N)`` log-scores of the first stage alone (what the cascade shortlists by), for the
+        history ``index``, ``y`` as in :meth:`log_scores`; needs a model with a first stage."""
+        if self.c is None:
+            with intra_op_threads(self.threads), torch.inference_mode():
+                self.c = self.model.screen_features(self.q, self.x, self.d, self.cat)
+        index = torch.as_tensor(index, dtype=torch.long, device=self.x.device)
+        xh = torch.gather(self.x, 1, index.unsqueeze(-1).expand(-1, -1, self.x.shape[-1]))
+        y = torch.as_tensor(y, device=self.x.device).to(torch.float64)
+        with intra_op_threads(self.threads), torch.inference_mode():
+            memory, key_mask = self.model.encode_history(xh, y, torch.ones(y.shape, dtype=torch.bool, device=y.device),
+                                                         self.d, self.cat)
+            return self._first_stage(torch.full(self.x.shape[:2], math.nan, device=self.x.device), memory, key_mask, xh, y)
 
     def log_scores_at(self, xh: torch.Tensor, y: torch.Tensor, timings: dict | None = None,
                       index: torch.Tensor | None = None) -> torch.Tensor:
@@ -190,20 +214,14 @@ class CandidateScorer:
             t0 = time.perf_counter()
             memory, key_mask = m.encode_history(xh, y, valid, self.d, self.cat)
             t1 = time.perf_counter()
-            if self.c is None:
+            if not self.cascade:
                 for s in range(0, self.n, self.chunk):
                     sl = slice(s, s + self.chunk)
                     logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
                     out[:, sl] = m.log_policy(logits, self.acquisition)
                 t2 = t1
             else:
-                step = min(self.chunk, SCREEN_CHUNK)  # small chunks keep the (h, chunk, t) logits in cache
-                q_aug, c1 = self.c
-                for s in range(0, self.n, step):
-                    sl = slice(s, s + step)
-                    logits = m.score_screen((q_aug[:, :, sl], c1[:, sl]), self.x[:, sl], memory, key_mask, xh, self.d,
-                                            self.cat, y)
-                    out[:, sl] = m.log_policy(logits, self.acquisition)
+                self._first_stage(out, memory, key_mask, xh, y)
                 first = out if index is None else out.scatter(1, torch.as_tensor(index, device=dev), -math.inf)
                 top = torch.topk(first, self.shortlist, dim=1).indices  # (B, K)
                 t2 = time.perf_counter()
@@ -215,7 +233,7 @@ class CandidateScorer:
                 out = (out - shift).scatter(1, top, full)
         if timings is not None:
             timings["encode"] = timings.get("encode", 0.0) + t1 - t0
-            if self.c is not None:
+            if self.cascade:
                 timings["screen"] = timings.get("screen", 0.0) + t2 - t1
             timings["candidates"] = timings.get("candidates", 0.0) + time.perf_counter() - t2
         return out

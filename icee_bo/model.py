@@ -35,6 +35,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from icee_bo.distances import add_level_mismatch
 from icee_bo.values import standardize, value_scale
 from icee_bo.errors import ConfigError
 
@@ -286,16 +287,8 @@ def _mismatch(xq: torch.Tensor, xk: torch.Tensor, d: torch.Tensor, cat: torch.Te
     """
     if cat is None or not bool(cat.any()):
         return None
-    rows = cat.any(1).nonzero().squeeze(1)  # only the rows with a categorical dimension
-    c, xq_r, xk_r = cat[rows], xq[rows], xk[rows]
-    w = c.float() / d[rows].float().unsqueeze(1)  # (R, D): a mismatch's share of the squared distance
-    part = torch.zeros(len(rows), xq.shape[1], xk.shape[1], device=xq.device)
-    for j in c.any(0).nonzero().squeeze(1).tolist():  # one (R, Q, K) pass per dimension some row flags
-        part += (xq_r[..., j].unsqueeze(2) != xk_r[..., j].unsqueeze(1)) * w[:, j].view(-1, 1, 1)
-    if len(rows) == cat.shape[0]:
-        return part.unsqueeze(1)
-    out = torch.zeros(cat.shape[0], xq.shape[1], xk.shape[1], device=xq.device)
-    return out.index_copy(0, rows, part).unsqueeze(1)
+    out = torch.zeros(xq.shape[0], xq.shape[1], xk.shape[1], device=xq.device)
+    return add_level_mismatch(out, xq, xk, cat.float() / d.float().unsqueeze(1)).unsqueeze(1)
 
 
 class Screen(nn.Module):
@@ -318,7 +311,7 @@ class Screen(nn.Module):
         self.raw_scale = nn.Parameter(init + torch.log(-torch.expm1(-init)))
 
     def candidate_cache(self, c: torch.Tensor, uc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The history-independent part of :meth:`forward`, computed once per candidate set.
+        """The history-independent inputs of :meth:`forward`, computed once per candidate set.
 
         Args:
             c: ``(S, Q, hidden)`` ``self.cand`` of the candidate embeddings; uc: ``(S, Q, D)`` positions.
@@ -335,9 +328,16 @@ class Screen(nn.Module):
         c1 = F.linear(c, lin.weight[:, self.heads * self.dv:], lin.bias)
         return q_aug, c1
 
-    def forward_cached(self, q_aug: torch.Tensor, c1: torch.Tensor, memory: torch.Tensor, uh: torch.Tensor,
-                       key_mask: torch.Tensor | None, mismatch: torch.Tensor | None) -> torch.Tensor:
-        """:meth:`forward` from :meth:`candidate_cache`'s output."""
+    def forward(self, q_aug: torch.Tensor, c1: torch.Tensor, memory: torch.Tensor, uh: torch.Tensor,
+                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None) -> torch.Tensor:
+        """Args:
+            q_aug, c1: :meth:`candidate_cache` of the ``Q`` candidates; memory: ``(S, K, w)`` encoded
+            history, null first; uh: ``(S, K-1, D)`` history positions; key_mask: ``(S, 1, 1, K)`` or
+            None; mismatch: ``(S, 1, Q, K-1)`` or None.
+
+        Returns:
+            ``(S, Q, 2)`` outputs, read like :meth:`ICEEModel.score`'s.
+        """
         S, h, Q, _ = q_aug.shape
         K = memory.shape[1]
         dv = self.dv
@@ -360,19 +360,6 @@ class Screen(nn.Module):
         lin = self.mlp[0]
         hidden = F.relu(F.linear(out, lin.weight[:, : h * dv]) + c1)
         return self.mlp[2](hidden)
-
-    def forward(self, c: torch.Tensor, uc: torch.Tensor, memory: torch.Tensor, uh: torch.Tensor,
-                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None) -> torch.Tensor:
-        """Args:
-            c: ``(S, Q, hidden)`` ``self.cand`` of the candidate embeddings (history-independent);
-            uc: ``(S, Q, D)`` candidate positions; memory: ``(S, K, w)`` encoded history, null first;
-            uh: ``(S, K-1, D)`` history positions; key_mask: ``(S, 1, 1, K)`` or None;
-            mismatch: ``(S, 1, Q, K-1)`` or None.
-
-        Returns:
-            ``(S, Q, 2)`` outputs, read like :meth:`ICEEModel.score`'s.
-        """
-        return self.forward_cached(*self.candidate_cache(c, uc), memory, uh, key_mask, mismatch)
 
 
 class ICEEModel(nn.Module):
@@ -503,7 +490,7 @@ class ICEEModel(nn.Module):
             memory = torch.gather(memory, 1, tok.unsqueeze(-1).expand(-1, -1, memory.shape[-1]))
             if key_mask is not None:
                 key_mask = torch.gather(key_mask, 3, tok.view(tok.shape[0], 1, 1, -1))
-        return self.screen.forward_cached(*cache, memory, _positions(xh, d, cat), key_mask, _mismatch(xc, xh, d, cat))
+        return self.screen(*cache, memory, _positions(xh, d, cat), key_mask, _mismatch(xc, xh, d, cat))
 
     def log_policy(self, logits: torch.Tensor, acquisition: str = "pi") -> torch.Tensor:
         """Log-scores to rank (greedy) or sample (``p ∝ exp``) candidates, from :meth:`score`'s output.

@@ -259,9 +259,9 @@ def train(
     net = _Objective(model, cfg)
     if world > 1:
         net = torch.nn.parallel.DistributedDataParallel(net, device_ids=[dev.index] if dev.type == "cuda" else None)
-    trained = [(n_, p) for n_, p in model.named_parameters() if not cfg.train_only or n_.startswith(cfg.train_only + ".")]
-    for n_, p in model.named_parameters():
-        p.requires_grad_(any(p is q for _, q in trained))
+    for n_, p in model.named_parameters():  # train_only: the rest stays frozen
+        p.requires_grad_(not cfg.train_only or n_.startswith(cfg.train_only + "."))
+    trained = [(n_, p) for n_, p in model.named_parameters() if p.requires_grad]
     decay = [p for n_, p in trained if p.ndim >= 2]
     no_decay = [p for n_, p in trained if p.ndim < 2]
     opt = torch.optim.AdamW(

@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import torch
+from icee_bo.distances import add_level_mismatch
 from icee_bo.errors import ConfigError
 
 __all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix",
@@ -201,9 +202,7 @@ def kernel_matrix(
     if cat is not None and bool(cat.any()):
         keep = (~cat).unsqueeze(1).to(torch.float64)
         r2 = torch.cdist(x1 * keep / ls, x2 * keep / ls).square_()
-        w = torch.where(cat, ls.squeeze(1).square().reciprocal(), 0.0)  # (B, D): a mismatch's weight
-        for j in cat.any(0).nonzero().squeeze(1).tolist():  # one (B, N, M) pass per categorical column
-            r2 += (x1[..., j].unsqueeze(2) != x2[..., j].unsqueeze(1)) * w[:, j].view(-1, 1, 1)
+        add_level_mismatch(r2, x1, x2, torch.where(cat, ls.squeeze(1).square().reciprocal(), 0.0))  # overlap kernel
     else:
         r2 = torch.cdist(x1 / ls, x2 / ls).square_()  # (B, N, M)
     out = torch.empty_like(r2)
