@@ -24,7 +24,7 @@ __all__ = ["METHODS", "make_method", "initial_indices", "regret_curves", "run_on
 
 METHODS = ("icee-greedy", "icee-sample", "icee-greedy-pi", "icee-greedy-ei", "icee-sample-pi", "icee-sample-ei",
            "icee-greedy-fast", "icee-greedy-exact",
-           "gp-ei", "gp-pi", "gp-ucb", "gp-ts", "random", "oracle-pi", "oracle-ei", "oracle-ucb", "oracle-ts")
+           "gp-ei", "gp-pi", "gp-ucb", "gp-ts", "tpe", "random", "oracle-pi", "oracle-ei", "oracle-ucb", "oracle-ts")
 
 
 def make_method(name: str, model: str | None = None, task=None):
@@ -32,7 +32,8 @@ def make_method(name: str, model: str | None = None, task=None):
 
     ``icee-<mode>`` uses the model's default acquisition and candidate path, ``icee-<mode>-<pi|ei>``
     a given acquisition, ``icee-greedy-fast`` the cascade (``shortlist="auto"``) and
-    ``icee-greedy-exact`` the full model on every candidate (``shortlist=None``);
+    ``icee-greedy-exact`` the full model on every candidate (``shortlist=None``); ``tpe`` is Optuna's
+    TPE snapped to the candidates (:mod:`icee_bo.baselines.tpe`);
     ``model`` is an ICEE checkpoint folder (default: the shipped model). ``oracle-*`` need a
     gp-prior ``task`` (its true hyperparameters).
 
@@ -54,6 +55,10 @@ def make_method(name: str, model: str | None = None, task=None):
         if task is None or task.hyper is None:
             raise InputError(f"{name} needs a gp-prior task (the true hyperparameters are known only there)")
         return OracleGP(task.hyper, rule=name.split("-", 1)[1])
+    if name == "tpe":
+        from icee_bo.baselines.tpe import TPE
+
+        return TPE()
     from icee_bo import baselines
 
     return {"gp-ei": baselines.GPEI, "gp-pi": baselines.GPPI, "gp-ucb": baselines.GPUCB,

@@ -1,0 +1,185 @@
+"""The scoreboard: one model and acquisition against GP-EI, Optuna's TPE and random search on every suite.
+
+Each suite is a fixed list of (task, seed) runs; the *quick* form is a subset of them (fewer
+functions or seeds) for model selection, the *full* form makes the committed tables. Runs live in
+``<root>/<suite>/runs.jsonl`` and are never repeated: baseline runs are computed once (seeded from
+the committed v3 folders where those hold the same runs) and shared by every model, so a model
+costs only its own runs.
+
+Metric: the scale-free regret of the benchmark runner (the fraction of the pool strictly better
+than the best value found), averaged over the paired runs (the (task, seed) pairs that every
+method finished). A ratio is ICEE's mean over the peer's, each mean floored at half a candidate
+(``0.5 / N``), so two methods that both found the optimum read 1.0 rather than 0/0. Below 1 is better.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from icee_bo.benchmarks.runner import model_identity, read_records, run_all
+from icee_bo.benchmarks.suites import build_tasks
+from icee_bo.errors import InputError
+
+__all__ = ["SCOREBOARD", "ScoreSuite", "run_scoreboard", "scoreboard_table", "PEERS"]
+
+PEERS = ("gp-ei", "tpe", "random")
+
+
+@dataclass(frozen=True)
+class ScoreSuite:
+    """One scoreboard suite: ``build_tasks(suite, **kwargs)``; the quick form keeps ``quick_count``
+    tasks (None: all) and ``quick_seeds``; ``cache`` is a committed folder whose baseline runs are reused."""
+
+    name: str
+    suite: str
+    kwargs: dict
+    budget: int
+    seeds: tuple[int, ...]
+    quick_seeds: tuple[int, ...]
+    quick_count: int | None = None
+    cache: str | None = None
+    d: int = 8  # the largest input dimension among the suite's tasks
+    budgets: tuple[int, ...] = field(default=())
+
+    def specs(self, quick: bool) -> list[dict]:
+        specs = build_tasks(self.suite, **self.kwargs)
+        return specs[: self.quick_count] if quick and self.quick_count else specs
+
+    def report_budgets(self) -> tuple[int, ...]:
+        return self.budgets or ((10, 25, 50, 100) if self.budget >= 100 else (10, 25, 50))
+
+
+_V3 = "benchmarks/results/v3"
+SCOREBOARD = (
+    ScoreSuite("gp-d2", "gp-prior", {"dims": (2,), "count": 50}, 50, (0,), (0,), 12, f"{_V3}/gp-prior-d2"),
+    ScoreSuite("gp-d4", "gp-prior", {"dims": (4,), "count": 30}, 50, (0,), (0,), 12, f"{_V3}/gp-prior-d4"),
+    ScoreSuite("gp-d8", "gp-prior", {"dims": (8,), "count": 30}, 50, (0,), (0,), 12, f"{_V3}/gp-prior-d8"),
+    ScoreSuite("gp-d16", "gp-prior", {"dims": (16,), "count": 10}, 50, (0,), (0,), 5, d=16),
+    ScoreSuite("gp-d2-noisy", "gp-prior", {"dims": (2,), "count": 30, "variant": "noisy"}, 50, (0,), (0,), 12),
+    ScoreSuite("synthetic", "synthetic", {}, 50, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/synthetic-all-dims"),
+    ScoreSuite("hpobench", "hpobench", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/hpobench"),
+    ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet"),
+    ScoreSuite("nasbench201", "nasbench201", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/nasbench201"),
+    ScoreSuite("hpobench-noisy", "hpobench", {"noisy": True}, 100, (0, 1, 2), (0,), None, f"{_V3}/hpobench-noisy"),
+    ScoreSuite("fcnet-noisy", "fcnet", {"noisy": True}, 100, (0, 1), (0,), None, f"{_V3}/fcnet-noisy", d=9),
+)
+
+
+def icee_method(acquisition: str | None) -> str:
+    """The runner's method name for greedy ICEE with ``acquisition`` (None: the model's default)."""
+    return "icee-greedy" if acquisition is None else f"icee-greedy-{acquisition}"
+
+
+def _seed_baselines(cache: str | None, folder: Path) -> None:
+    """Copy the committed baseline (non-ICEE) runs of ``cache`` into a new ``folder``."""
+    if folder.joinpath("runs.jsonl").is_file() or not cache or not Path(cache, "runs.jsonl").is_file():
+        return
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(Path(cache, "runs.jsonl")) as src, open(folder / "runs.jsonl", "w") as dst:
+        for line in src:
+            if json.loads(line)["method"] in PEERS:
+                dst.write(line)
+
+
+def _model_covers(model: str | None, entry: ScoreSuite) -> bool:
+    """Whether the model's d_max covers the suite's largest dimension (the routed default covers all)."""
+    from icee_bo.checkpoints import read_config
+
+    return model is None or read_config(model)["model"]["d_max"] >= entry.d
+
+
+def _selected(entries, suites):
+    if suites is None:
+        return list(entries)
+    names = [e.name for e in entries]
+    bad = [s for s in suites if s not in names]
+    if bad:
+        raise InputError(f"Unknown scoreboard suite(s) {bad}; valid names are {names}")
+    return [e for e in entries if e.name in suites]
+
+
+def run_scoreboard(root: str | Path, model: str | None, acquisition: str | None, quick: bool = True,
+                   suites=None, peers=PEERS, jobs: int = 1, progress: bool = False, log=print) -> None:
+    """Run the missing runs of ``model``/``acquisition`` and of the peers on every (selected) suite."""
+    root = Path(root)
+    for e in _selected(SCOREBOARD, suites):
+        folder = root / e.name
+        _seed_baselines(e.cache, folder)
+        seeds = list(e.quick_seeds if quick else e.seeds)
+        specs = e.specs(quick)
+        methods = list(peers)
+        if _model_covers(model, e):
+            methods.append(icee_method(acquisition))
+        else:
+            log(f"{e.name}: the model's d_max is below the suite's dimension; ICEE not run")
+        log(f"{e.name}: {len(specs)} tasks x {len(seeds)} seeds, methods {methods}")
+        run_all(specs, methods, seeds, e.budget, folder, jobs=jobs, model=model, progress=progress)
+
+
+def _paired(recs: list[dict], methods: list[str], model_id: str | None, icee: str) -> dict:
+    """(task, seed) -> {method: record} for the pairs that every method finished."""
+    by: dict = {}
+    for r in recs:
+        if r.get("status") != "ok" or r["method"] not in methods:
+            continue
+        if r["method"] == icee and r.get("model") != model_id:
+            continue
+        by.setdefault((r["task"], r["seed"]), {})[r["method"]] = r
+    return {k: v for k, v in by.items() if len(v) == len(methods)}
+
+
+def _floored_ratio(a: float, b: float, n: float) -> float:
+    floor = 0.5 / n
+    return max(a, floor) / max(b, floor)
+
+
+def scoreboard_table(root: str | Path, model: str | None, acquisition: str | None, quick: bool = True,
+                     suites=None, label: str | None = None) -> tuple[str, dict]:
+    """The markdown table of one model and acquisition, and its summary (geometric means, worst cells)."""
+    root = Path(root)
+    icee = icee_method(acquisition)
+    mid = model_identity(model)
+    lines = [f"### {label or (model or 'shipped default')} / {acquisition or 'default acquisition'} "
+             f"({'quick' if quick else 'full'} form)", "",
+             "| suite | runs | budgets | ICEE | GP-EI | TPE | random | ICEE / GP-EI | ICEE / TPE | ICEE / random |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    ratios = {p: [] for p in PEERS}
+    for e in _selected(SCOREBOARD, suites):
+        recs = read_records(root / e.name)
+        seeds = set(e.quick_seeds if quick else e.seeds)
+        specs = e.specs(quick) if e.quick_count else None  # gp suites: the runs' specs are the tasks'
+        recs = [r for r in recs if r["seed"] in seeds and (specs is None or r["spec"] in specs)]
+        pairs = _paired(recs, [icee, *PEERS], mid, icee)
+        if not pairs:
+            lines.append(f"| {e.name} | 0 | - | not run | | | | | | |")
+            continue
+        n = float(np.mean([next(iter(v.values()))["n"] for v in pairs.values()]))
+        budgets = e.report_budgets()
+        means = {m: [float(np.mean([v[m]["scale_free"][min(b, len(v[m]["scale_free"])) - 1] for v in pairs.values()]))
+                     for b in budgets] for m in [icee, *PEERS]}
+        cells = {}
+        for p in PEERS:
+            cells[p] = [_floored_ratio(a, b, n) for a, b in zip(means[icee], means[p])]
+            ratios[p] += [(e.name, b, r) for b, r in zip(budgets, cells[p])]
+        f = lambda v: " / ".join(f"{x:.4f}" for x in v)
+        g = lambda v: " / ".join(f"{x:.2f}" for x in v)
+        lines.append(f"| {e.name} | {len(pairs)} | {'/'.join(map(str, budgets))} | {f(means[icee])} | {f(means['gp-ei'])} | "
+                     f"{f(means['tpe'])} | {f(means['random'])} | {g(cells['gp-ei'])} | {g(cells['tpe'])} | {g(cells['random'])} |")
+    summary = {}
+    for p in PEERS:
+        if ratios[p]:
+            geo = math.exp(float(np.mean([math.log(r) for _, _, r in ratios[p]])))
+            worst = max(ratios[p], key=lambda t: t[2])
+            summary[p] = {"geomean": geo, "worst": worst, "cells": len(ratios[p]),
+                          "above_1": sum(r > 1 for _, _, r in ratios[p])}
+    lines.append("")
+    for p, s in summary.items():
+        lines.append(f"- vs {p}: geometric mean {s['geomean']:.2f} over {s['cells']} suite-budget cells; worst "
+                     f"{s['worst'][2]:.2f} ({s['worst'][0]} @ {s['worst'][1]}); cells above 1: {s['above_1']}")
+    return "\n".join(lines) + "\n", summary
