@@ -14,56 +14,65 @@ other's tells.
 
 from __future__ import annotations
 
+import glob
+import hashlib
 import json
 import math
 import os
-import tempfile
+import stat
 import time
+import uuid
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from icee_bo.candidates import as_candidate_array, fingerprint, is_log_scaled, to_minimized, to_unit_cube
+from icee_bo.candidates import (as_candidate_array, as_index_list, check_exact_integers, fingerprint, is_log_scaled,
+                                 to_minimized, to_unit_cube)
+from icee_bo.decision import _is_int
 from icee_bo.errors import CampaignFileError, DecisionError, InputError
 
 __all__ = ["Campaign", "Asked", "Best", "encode_candidates", "CAMPAIGN_SCHEMA"]
 
 FILE_FORMAT = "icee-bo-campaign"
-FILE_VERSION = 2
+FILE_VERSION = 3  # 3: the column spec (names, kinds, dtypes, levels, flags, index labels) is hashed
 STATUSES = ("pending", "told", "failed")
+TRIAL_PREFIX = "trial_"  # the export's own columns (to_dataframe), kept apart from the candidates' columns
 
 _index = {"type": "integer", "minimum": 0}
 _time = {"type": ["number", "null"]}
 CAMPAIGN_SCHEMA: dict = {
     "type": "object",
-    "required": ["format", "version", "revision", "fingerprint", "n", "maximize", "seed", "n_init", "trials",
-                 "rng_state", "candidates", "settings"],
+    "required": ["format", "version", "revision", "fingerprint", "spec_sha256", "n", "maximize", "seed", "n_init",
+                 "trials", "rng_state", "candidates", "settings"],
     "properties": {
         "format": {"const": FILE_FORMAT},
         "version": {"type": "integer", "const": FILE_VERSION},
         "revision": {"type": "integer", "minimum": 0},
         "fingerprint": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
+        "spec_sha256": {"type": "string", "pattern": "^[0-9a-f]{64}$"},
         "n": {"type": "integer", "minimum": 1},
         "maximize": {"type": "boolean"},
-        "seed": {"type": ["integer", "null"]},
+        "seed": {"type": ["integer", "null"], "minimum": 0},
         "n_init": {"type": "integer", "minimum": 1},
         "trials": {"type": "array", "items": {
             "type": "object", "required": ["index", "status", "value", "asked_at", "told_at"],
             "additionalProperties": False,
             "properties": {"index": _index, "status": {"enum": list(STATUSES)}, "value": {"type": ["number", "null"]},
                            "asked_at": _time, "told_at": _time}}},
-        "queue": {"type": "array", "items": _index},
+        "queue": {"type": "array", "items": _index, "uniqueItems": True},
         "rng_state": {"type": "object"},
         "candidates": {"type": "object", "required": ["kind", "data", "columns"], "properties": {
             "kind": {"enum": ["array", "dataframe"]},
+            "codes": {"type": "boolean"},
             "data": {"type": "array", "items": {"type": "array"}},
             "index": {"type": ["array", "null"]},
             "columns": {"type": "array", "items": {
                 "type": "object", "required": ["name", "kind", "log"],
                 "properties": {"kind": {"enum": ["float", "integer", "bool", "categorical"]},
-                               "log": {"type": "boolean"}, "levels": {"type": "array"},
+                               "log": {"type": "boolean"}, "levels": {"type": "array"}, "dtype": {"type": "string"},
                                "ordered": {"type": "boolean"}, "categorical": {"type": "boolean"}}}},
             "cat": {"type": "array", "items": {"type": "boolean"}}}},
         "settings": {"type": "object"},
@@ -87,6 +96,15 @@ class Best:
     index: int
     x: Any
     value: float
+
+
+def _mean(values) -> float:
+    """The mean of finite values, without overflow (two -1e308 tells average to -1e308, not -inf)."""
+    m = float(np.mean(values))
+    if math.isfinite(m):
+        return m
+    scale = max(abs(v) for v in values)
+    return float(np.mean(np.asarray(values, dtype=np.float64) / scale)) * scale
 
 
 def _py(v):
@@ -136,11 +154,16 @@ def encode_candidates(candidates, log="auto", categorical=None, codes: bool = Fa
             raise InputError(f"candidates must be non-empty, got a DataFrame of shape {df.shape}")
         if len(set(df.columns)) != len(df.columns):
             raise InputError(f"DataFrame column names must be unique, got {list(df.columns)}")
-        names, kinds, values = [], [], []
+        names, kinds, values, dtypes = [], [], [], []
         for name in df.columns:
             s = df[name]
             kind = s.dtype.kind
             names.append(_py(name))
+            dtypes.append(str(s.dtype))
+            if kind in "iub" and s.isna().any():  # nullable Int64 / boolean columns
+                raise InputError(f"Column {name!r} has missing values")
+            if kind in "iu":
+                check_exact_integers(s.to_numpy(), f"Column {name!r}")
             if isinstance(s.dtype, pd.CategoricalDtype):
                 vals = s.astype(object)
                 if vals.isna().any():
@@ -197,6 +220,8 @@ def encode_candidates(candidates, log="auto", categorical=None, codes: bool = Fa
     cols, spec, cat = [], [], []
     for j, (kind, levels, ordered) in enumerate(kinds):
         entry = {"name": names[j], "kind": kind, "log": j in logged}
+        if frame:
+            entry["dtype"] = dtypes[j]  # restored on load: rows come back as they went in
         if kind == "categorical":
             entry.update(levels=levels, ordered=ordered)
             if codes:
@@ -221,7 +246,7 @@ def encode_candidates(candidates, log="auto", categorical=None, codes: bool = Fa
             cat.append(False)
         spec.append(entry)
     X = as_candidate_array(np.concatenate(cols, 1))
-    return X, {"kind": "dataframe" if frame else "array", "columns": spec, "cat": cat,
+    return X, {"kind": "dataframe" if frame else "array", "codes": bool(codes), "columns": spec, "cat": cat,
                "index": [_py(v) for v in candidates.index] if frame else None}
 
 
@@ -290,12 +315,13 @@ class Campaign:
     def __init__(self, candidates, maximize: bool = False, seed: int | None = 0, optimizer=None, n_init: int = 1,
                  log="auto", categorical=None):
         if seed is not None:
-            if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-                raise InputError(f"seed must be an integer or None, got {seed!r}")
+            if not _is_int(seed) or seed < 0:
+                raise InputError(f"seed must be a non-negative integer or None, got {seed!r}")
             seed = int(seed)
-        if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or n_init < 1:
+        if not _is_int(n_init) or n_init < 1:
             raise InputError(f"n_init must be a positive integer, got {n_init!r}")
-        self.candidates = candidates
+        if not isinstance(maximize, (bool, np.bool_)):
+            raise InputError(f"maximize must be True or False, got {maximize!r}")
         if optimizer is None:
             from icee_bo.optimizer import Optimizer
 
@@ -304,9 +330,20 @@ class Campaign:
                                                codes=bool(getattr(optimizer, "categorical", False)))
         self.cat = np.asarray(self._spec["cat"], dtype=bool)
         self._frame = self._spec["kind"] == "dataframe"
-        # rows in their original form, for results (arrays: the validated float array)
-        self._rows = candidates if self._frame else (
-            candidates if isinstance(candidates, np.ndarray) and candidates.ndim == 2 else as_candidate_array(candidates))
+        # rows in their original form, for results: a private copy, so that later edits of the
+        # caller's frame or array change nothing here (arrays: read-only, so ``best.x`` is too)
+        if self._frame:
+            dup = candidates.index[candidates.index.duplicated()].unique()
+            if len(dup):
+                raise InputError(f"the DataFrame's index labels must be unique, but {[_py(v) for v in dup[:5]]} "
+                                 "label more than one row (by='label' could not tell them apart); "
+                                 "use df.reset_index(drop=True) or another unique index")
+            self._rows = candidates.copy(deep=True)
+        else:
+            numeric = isinstance(candidates, np.ndarray) and candidates.ndim == 2 and candidates.dtype.kind in "biuf"
+            self._rows = np.array(candidates) if numeric else as_candidate_array(candidates).copy()
+            self._rows.setflags(write=False)
+        self.candidates = self._rows
         d_max = getattr(optimizer, "d_max", None)
         if d_max is not None and self.X.shape[1] > d_max:
             raise InputError(f"candidates encode to d={self.X.shape[1]} columns, but the model supports at most d_max={d_max}")
@@ -321,6 +358,7 @@ class Campaign:
         self._state = None  # the proposer's state for this candidate set, made at the first proposal
         self._revision: int | None = None  # the file revision this object loaded or last saved
         self._labels = list(self._spec["index"]) if self._frame else None
+        self._label_pos = {lab: p for p, lab in enumerate(self._labels)} if self._frame else None
 
     # -- state -----------------------------------------------------------------------
     @property
@@ -366,7 +404,7 @@ class Campaign:
             if t["status"] == "told":
                 sums.setdefault(t["index"], []).append(t["value"])
         idx = np.array(list(sums), dtype=np.int64)
-        return idx, np.array([float(np.mean(v)) for v in sums.values()])
+        return idx, np.array([_mean(v) for v in sums.values()])
 
     @property
     def best(self) -> Best | None:
@@ -385,36 +423,45 @@ class Campaign:
                 f"optimizer={getattr(self.optimizer, 'name', type(self.optimizer).__name__)})")
 
     # -- positions and labels --------------------------------------------------------
-    def _position(self, index, by: str = "position") -> int:
+    def _position(self, index, by: str | None = None) -> int:
+        """The position of a candidate given by position (``by`` None or "position") or label."""
         if by == "label":
             if not self._frame:
-                raise InputError("by='label' needs DataFrame candidates; array candidates have positions only")
+                raise InputError("by='label' needs DataFrame candidates; array candidates have positions only "
+                                 "(pass the position itself)")
             try:
-                return self._labels.index(_py(index))
-            except ValueError:
+                return self._label_pos[_py(index)]
+            except (KeyError, TypeError):
                 raise InputError(f"label {index!r} is not in the candidates' index (e.g. {self._labels[:3]}...)") from None
-        if by != "position":
+        if by not in (None, "position"):
             raise InputError(f"by must be 'position' or 'label', got {by!r}")
-        if isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer)):
+        if not _is_int(index):
             raise InputError(f"index must be an integer candidate position, got {index!r}")
         if not 0 <= int(index) < self.n:
             hint = " (to pass a DataFrame index label, use by='label')" if self._frame else ""
             raise InputError(f"index {index} is not in the candidate set [0, {self.n - 1}]{hint}")
+        if by is None and self._frame:
+            at = self._label_pos.get(int(index))
+            if at is not None and at != int(index):
+                warnings.warn(f"{int(index)} is taken as a position (the row labelled {self._labels[int(index)]!r}), "
+                              f"but it is also the index label of position {at}: pass by='label' for labels, or "
+                              "by='position' to silence this warning", UserWarning, stacklevel=3)
         return int(index)
 
     # -- ask / tell --------------------------------------------------------------------
-    def enqueue(self, indices, by: str = "position") -> None:
+    def enqueue(self, indices, by: str | None = None) -> None:
         """Have the next asks return these candidates first, in order (an explicit initial design).
 
         Raises:
             InputError: a bad, repeated, evaluated, pending or failed candidate.
         """
         new = []
-        busy = set(self._queue) | {t["index"] for t in self._trials}
-        for i in list(indices):
+        busy = {p: "enqueued" for p in self._queue}
+        busy.update({t["index"]: {"told": "evaluated"}.get(t["status"], t["status"]) for t in self._trials})
+        for i in as_index_list(indices, "enqueue's indices"):
             p = self._position(i, by)
             if p in busy or p in new:
-                raise InputError(f"enqueued index {p} is already enqueued, pending, evaluated or failed")
+                raise InputError(f"candidate {p} cannot be enqueued: it is already {busy.get(p, 'enqueued')}")
             new.append(p)
         self._queue += new
 
@@ -442,7 +489,11 @@ class Campaign:
                 U = to_unit_cube(self.X)
                 self._state = self.optimizer.prepare(U, self.cat) if self.cat.any() else self.optimizer.prepare(U)
             y = to_minimized(mean, self.maximize)
-            new = [int(a) for a in self.optimizer.propose(self._state, idx, y, excluded, q - len(chosen), self.rng)]
+            # pending: asked and not told (and this batch's picks so far); failed points are
+            # excluded but never pending, so no proposer fantasises a value for them
+            pending = np.setdiff1d(np.array(self.pending + chosen, dtype=np.int64), idx)
+            new = [int(a) for a in self.optimizer.propose(self._state, idx, y, excluded, q - len(chosen), self.rng,
+                                                          pending=pending)]
             if len(set(new)) != len(new) or excluded[new].any():
                 raise DecisionError(f"{self.optimizer.name} proposed {new}, which repeats an evaluated, pending, "
                                     "failed or already chosen candidate")
@@ -474,7 +525,7 @@ class Campaign:
             InputError: ``q < 1`` or more points than remain free.
             DecisionError: the optimiser's scores were not finite (nothing becomes pending).
         """
-        if isinstance(q, bool) or not isinstance(q, (int, np.integer)) or q < 1:
+        if not _is_int(q) or q < 1:
             raise InputError(f"q must be a positive integer, got {q!r}")
         chosen, _ = self._choose(int(q))
         self._mark_asked(chosen)
@@ -486,7 +537,7 @@ class Campaign:
     def _pending_trial(self, p: int) -> dict | None:
         return next((t for t in self._trials if t["index"] == p and t["status"] == "pending"), None)
 
-    def tell(self, index, value: float, by: str = "position") -> None:
+    def tell(self, index, value: float, by: str | None = None) -> None:
         """Record ``value`` for a candidate (its position, or its label with ``by="label"``);
         a repeated tell is a replicate (means are used).
 
@@ -496,8 +547,8 @@ class Campaign:
         p = self._position(index, by)
         try:
             v = float(value)
-        except (TypeError, ValueError):
-            raise InputError(f"value must be a real number, got {value!r}") from None
+        except (TypeError, ValueError, OverflowError):
+            raise InputError(f"value must be a real number within float range, got {value!r}"[:300]) from None
         if not math.isfinite(v):
             raise InputError(f"value must be finite, got {value!r} for index {index}")
         if p in self.failed:
@@ -511,7 +562,7 @@ class Campaign:
             trial.update(status="told", value=v, told_at=now)
         self._trials.append(trial)
 
-    def mark_failed(self, index, by: str = "position") -> None:
+    def mark_failed(self, index, by: str | None = None) -> None:
         """A pending candidate's trial failed: it is never proposed again and never counts as a value.
 
         Raises:
@@ -521,7 +572,7 @@ class Campaign:
         trial.update(status="failed", told_at=time.time())
         self._trials.append(trial)
 
-    def release(self, index, by: str = "position") -> None:
+    def release(self, index, by: str | None = None) -> None:
         """Give a pending candidate back to the pool (an abandoned trial): it may be proposed again.
 
         Raises:
@@ -540,14 +591,23 @@ class Campaign:
 
     # -- inspection ----------------------------------------------------------------------
     def to_dataframe(self):
-        """One row per trial, in order: the candidate's columns (original values), ``position``,
-        ``label`` (DataFrames), ``value``, ``replicates`` (tells of that candidate so far),
-        ``status``, ``asked_at`` and ``told_at`` (``pandas.Timestamp``, UTC).
+        """One row per trial, in order: the candidate's columns (original values; ``x0``, ``x1``, ...
+        for arrays), then the export's own columns, prefixed ``trial_`` so that they never
+        overwrite a candidate column: ``trial_position``, ``trial_label`` (DataFrames),
+        ``trial_value``, ``trial_replicates`` (tells of that candidate so far), ``trial_status``,
+        ``trial_asked_at`` and ``trial_told_at`` (``pandas.Timestamp``, UTC).
 
         Requires pandas.
+
+        Raises:
+            InputError: a candidate column is itself named like one of the ``trial_`` columns.
         """
         import pandas as pd
 
+        own = [f"{TRIAL_PREFIX}{c}" for c in ("position", "label", "value", "replicates", "status", "asked_at", "told_at")]
+        clash = [c for c in self._rows.columns if c in own] if self._frame else []
+        if clash:
+            raise InputError(f"candidate columns {clash} have the names of the export's own columns; rename them")
         rows, counts = [], {}
         for t in self._trials:
             i = t["index"]
@@ -555,11 +615,12 @@ class Campaign:
                 counts[i] = counts.get(i, 0) + 1
             x = self.row(i)
             cols = x if isinstance(x, dict) else {f"x{j}": float(v) for j, v in enumerate(x)}
-            rows.append({**cols, "position": i, **({"label": self._labels[i]} if self._frame else {}),
-                         "value": t["value"], "replicates": counts.get(i, 0), "status": t["status"],
-                         "asked_at": t["asked_at"], "told_at": t["told_at"]})
+            mine = {"position": i, **({"label": self._labels[i]} if self._frame else {}), "value": t["value"],
+                    "replicates": counts.get(i, 0), "status": t["status"], "asked_at": t["asked_at"],
+                    "told_at": t["told_at"]}
+            rows.append({**cols, **{TRIAL_PREFIX + k: v for k, v in mine.items()}})
         out = pd.DataFrame(rows)
-        for c in ("asked_at", "told_at"):
+        for c in (TRIAL_PREFIX + "asked_at", TRIAL_PREFIX + "told_at"):
             if c in out:
                 out[c] = pd.to_datetime(out[c], unit="s", utc=True)
         return out
@@ -581,11 +642,12 @@ class Campaign:
 
         if ax is None:
             ax = plt.subplots(figsize=(6, 4))[1]
-        vals = np.array([t["value"] for t in self._trials if t["status"] == "told"], dtype=float)
-        if len(vals) == 0:
+        told = [t for t in self._trials if t["status"] == "told"]
+        if not told:
             raise InputError("nothing has been told yet, so there is nothing to plot")
+        vals = np.array([t["value"] for t in told], dtype=float)
         k = np.arange(1, len(vals) + 1)
-        best = np.maximum.accumulate(vals) if self.maximize else np.minimum.accumulate(vals)
+        best = self._best_so_far(told)
         ax.scatter(k, vals, s=12, color="0.6", label="told values")
         ax.step(k, best, where="post", color="C0", label="best so far")
         ax.set_xlabel("evaluations")
@@ -593,15 +655,39 @@ class Campaign:
         ax.legend()
         return ax
 
+    def _best_so_far(self, told: list[dict]) -> np.ndarray:
+        """After each tell, the best mean value (replicates averaged), as :attr:`best` would say then."""
+        sums: dict[int, list[float]] = {}
+        means: dict[int, float] = {}
+        out, best_i = [], None
+        sign = -1.0 if self.maximize else 1.0
+        for t in told:
+            i = t["index"]
+            sums.setdefault(i, []).append(t["value"])
+            means[i] = _mean(sums[i])
+            if best_i is None or sign * means[i] < sign * means[best_i]:
+                best_i = i
+            elif i == best_i:  # a replicate made the incumbent worse: look again (first-tell order breaks ties)
+                best_i = min(means, key=lambda j: sign * means[j])
+            out.append(means[best_i])
+        return np.array(out)
+
     # -- persistence -------------------------------------------------------------------
     def to_dict(self) -> dict:
-        """The campaign as JSON-able data (the file format; see :data:`CAMPAIGN_SCHEMA`)."""
+        """The campaign as JSON-able data (the file format; see :data:`CAMPAIGN_SCHEMA`).
+
+        Raises:
+            InputError: the candidates cannot come back from the file as they are (a
+                MultiIndex, tuple or Timestamp labels or column names, an unknown dtype).
+        """
+        _check_round_trip(self._spec, self._rows if self._frame else None)
         if self._frame:
             data = [[_py(v) for v in row] for row in self._rows.itertuples(index=False, name=None)]
         else:
             data = np.asarray(self._rows, dtype=np.float64).tolist()
         return {"format": FILE_FORMAT, "version": FILE_VERSION, "revision": self._revision or 0,
-                "fingerprint": self._fingerprint, "n": self.n, "maximize": self.maximize, "seed": self.seed,
+                "fingerprint": self._fingerprint, "spec_sha256": _spec_digest(self._spec), "n": self.n,
+                "maximize": self.maximize, "seed": self.seed,
                 "n_init": self.n_init, "trials": [dict(t) for t in self._trials], "queue": list(self._queue),
                 "rng_state": self.rng.bit_generator.state,
                 "candidates": {**self._spec, "data": data}, "settings": {"optimizer": _optimizer_settings(self.optimizer)}}
@@ -617,10 +703,13 @@ class Campaign:
             path: the JSON file.
             overwrite: replace an existing file this object did not load or save.
 
+        A replaced file keeps its permissions; a new one gets the usual ones (the umask's).
+
         Raises:
             CampaignFileError: the file was changed since this object loaded or saved it, or it
                 exists and ``overwrite`` is False; the message names the path.
-            InputError: the path cannot be written (it names the path and why).
+            InputError: the path cannot be written (it names the path and why), or the
+                candidates could not come back from the file as they are (see :meth:`to_dict`).
         """
         from filelock import FileLock, Timeout
 
@@ -634,12 +723,18 @@ class Campaign:
                                             "drop someone else's tells; load it again (or pass overwrite=True)")
                 data = self.to_dict()
                 data["revision"] = (current or 0) + 1
-                fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+                # temporary files left by a writer killed mid-save (a live one would hold the lock)
+                for stale in glob.glob(glob.escape(str(path)) + ".*.tmp"):
+                    Path(stale).unlink(missing_ok=True)
+                tmp = path.parent / f"{path.name}.{uuid.uuid4().hex}.tmp"
+                fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies, as to any new file
                 try:
                     with os.fdopen(fd, "w") as fh:
                         json.dump(data, fh)
                         fh.flush()
                         os.fsync(fh.fileno())
+                    if current is not None:  # keep the existing file's permissions
+                        os.chmod(tmp, stat.S_IMODE(os.stat(path).st_mode))
                     os.replace(tmp, path)
                 except BaseException:
                     Path(tmp).unlink(missing_ok=True)
@@ -656,35 +751,54 @@ class Campaign:
 
         Args:
             path: the JSON file.
-            candidates: the candidate set, checked against the file's fingerprint
-                (default: the candidates stored in the file).
+            candidates: the candidate set, checked against the file's fingerprint and column
+                spec (names, kinds, levels, flags, index labels; dtypes may differ)
+                (default: the candidates stored in the file, with their dtypes).
             optimizer: proposer for the loaded campaign (default: rebuilt from the file's
                 settings: the same model, checked by its SHA-256, mode, batch scheme and acquisition).
 
         Raises:
             CampaignFileError: (a ``ValueError``) unreadable, not a campaign file, a field that
-                breaks the schema (named), inconsistent content, or another candidate set.
+                breaks the schema (named), inconsistent content (a repeated queue entry, an
+                edited column spec), another candidate set, or a proposer that encodes
+                categorical columns differently from the one the file was saved with.
         """
+        given = candidates is not None
         data = _read_campaign_file(path)
         where = str(path)
         c = data["candidates"]
+        legacy = data["version"] == 2  # no spec_sha256, no dtypes: read as before, unchecked
+        file_spec = {k: c.get(k) for k in SPEC_KEYS}
+        if not legacy and _spec_digest(file_spec) != data["spec_sha256"]:
+            raise CampaignFileError(f"{where}: the candidates' column spec (names, kinds, dtypes, levels, categorical "
+                                    "flags or index labels) was edited: it does not match spec_sha256")
+        if optimizer is None:
+            try:
+                optimizer = _make_optimizer(data["settings"].get("optimizer", {}), where)
+            except (InputError, KeyError, TypeError, ValueError) as e:
+                if isinstance(e, CampaignFileError):
+                    raise
+                raise CampaignFileError(f"{where}: the optimizer cannot be rebuilt: {e}; pass optimizer=") from None
+        _check_encoding(c, optimizer, where, legacy)
         try:
             if candidates is None:
                 candidates = _decode_candidates(c)
             log = [col["name"] for col in c["columns"] if col["log"]]
             categorical = [col["name"] for col in c["columns"] if col.get("categorical")]
-            if optimizer is None:
-                optimizer = _make_optimizer(data["settings"].get("optimizer", {}), where)
             camp = cls(candidates, maximize=data["maximize"], seed=data["seed"], optimizer=optimizer,
                        n_init=data["n_init"], log=log, categorical=categorical)
         except (InputError, KeyError, TypeError, ValueError) as e:
-            if isinstance(e, CampaignFileError):
-                raise
             raise CampaignFileError(f"{where}: the candidates cannot be rebuilt: {e}") from None
         if camp.n != data["n"]:
             raise CampaignFileError(f"{where}: field 'n' is {data['n']}, but the candidates have {camp.n} rows")
         if camp._fingerprint != data["fingerprint"]:
-            raise CampaignFileError(f"{where} belongs to another candidate set (fingerprint mismatch)")
+            raise CampaignFileError(f"{where} belongs to another candidate set (fingerprint mismatch)" if given
+                                    else f"{where}: the candidate data were edited (fingerprint mismatch)")
+        if not legacy:
+            diff = _spec_difference({k: camp._spec.get(k) for k in SPEC_KEYS}, file_spec, dtypes=not given)
+            if diff:
+                raise CampaignFileError(f"{where}: " + ("the candidates given differ from the file's: " if given else
+                                                        "the candidate data do not match the column spec: ") + diff)
         seen_pending, told = set(), set()
         for k, t in enumerate(data["trials"]):
             if t["index"] >= camp.n:
@@ -711,6 +825,76 @@ class Campaign:
         return camp
 
 
+SPEC_KEYS = ("kind", "codes", "columns", "cat", "index")  # what spec_sha256 covers (all but the data)
+
+
+def _canonical(obj) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _spec_digest(spec: dict) -> str:
+    """SHA-256 of the whole column spec: names, kinds, dtypes, log and categorical flags, levels
+    and their order, the encoding (codes or one-hot) and the index labels."""
+    return hashlib.sha256(_canonical({k: spec.get(k) for k in SPEC_KEYS}).encode()).hexdigest()
+
+
+def _json_scalar(v) -> bool:
+    """Whether ``v`` comes back from JSON as itself (so as a label, a name or a level)."""
+    return v is None or isinstance(v, (str, bool, int)) or (isinstance(v, float) and math.isfinite(v))
+
+
+def _check_round_trip(spec: dict, frame) -> None:
+    """Refuse, before anything is written, candidates that a campaign file could not give back as they are."""
+    what = [("index label", v) for v in spec["index"] or []]
+    for col in spec["columns"]:
+        what.append(("column name", col["name"]))
+        what += [(f"level of column {col['name']!r}", v) for v in col.get("levels", [])]
+    for kind, v in what:
+        if not _json_scalar(v):
+            raise InputError(f"this campaign cannot be saved: the {kind} {v!r} (a {type(v).__name__}) would not come "
+                             "back from the file as itself; campaign files keep str, int, float, bool or None labels, "
+                             "names and levels (e.g. df.reset_index(drop=True), or flatten a MultiIndex)")
+    if frame is not None:
+        import pandas as pd
+
+        for col in spec["columns"]:
+            if col["dtype"] != "category" and pd.api.types.pandas_dtype(col["dtype"]) != frame[col["name"]].dtype:
+                raise InputError(f"this campaign cannot be saved: column {col['name']!r} has dtype "
+                                 f"{frame[col['name']].dtype}, which a campaign file cannot restore")
+
+
+def _spec_difference(mine: dict, theirs: dict, dtypes: bool) -> str:
+    """Where two column specs differ ('' when they agree); ``dtypes=False`` ignores the dtypes."""
+    def strip(col):
+        return col if dtypes else {k: v for k, v in col.items() if k != "dtype"}
+
+    for key in ("kind", "codes", "cat", "index"):
+        if _canonical(mine[key]) != _canonical(theirs[key]):
+            return f"their {key} differ ({_canonical(mine[key])[:120]} against {_canonical(theirs[key])[:120]})"
+    if len(mine["columns"]) != len(theirs["columns"]):
+        return f"{len(mine['columns'])} columns against {len(theirs['columns'])}"
+    for a, b in zip(mine["columns"], theirs["columns"]):
+        if _canonical(strip(a)) != _canonical(strip(b)):
+            return f"column {b['name']!r}: {_canonical(strip(a))[:200]} against {_canonical(strip(b))[:200]}"
+    return ""
+
+
+def _check_encoding(c: dict, optimizer, where: str, legacy: bool) -> None:
+    """A file saved with a proposer that reads categorical columns as level codes (an ICEE model with
+    categorical inputs) cannot be loaded with one that sees them one-hot, or the other way round:
+    the encoded candidates would differ. Say so, instead of "another candidate set"."""
+    codes = bool(getattr(optimizer, "categorical", False))
+    has_cat = any(col["kind"] == "categorical" or col.get("categorical") for col in c["columns"])
+    if legacy or not has_cat or c.get("codes") == codes:
+        return
+    name = getattr(optimizer, "name", type(optimizer).__name__)
+    saved = "reads categorical columns as level codes" if c.get("codes") else "sees categorical columns one-hot"
+    now = "reads them as level codes" if codes else "sees them one-hot"
+    raise CampaignFileError(f"{where} was saved with a proposer that {saved}, but {name} {now}, so the candidates "
+                            "would be encoded differently; load it with a proposer of the same kind (e.g. the one it "
+                            "was saved with: leave optimizer= out), or start a new campaign")
+
+
 def _decode_candidates(c: dict):
     if c["kind"] == "array":
         X = np.asarray(c["data"], dtype=np.float64)
@@ -724,8 +908,12 @@ def _decode_candidates(c: dict):
             raise InputError(f"index has {len(c['index'])} labels for {len(df)} rows")
         df.index = c["index"]
     for col in c["columns"]:
-        name, kind = col["name"], col["kind"]
-        if kind == "integer":
+        name, kind, dtype = col["name"], col["kind"], col.get("dtype")
+        if dtype == "category":
+            df[name] = pd.Categorical(df[name], categories=col["levels"], ordered=col["ordered"])
+        elif dtype is not None:  # as the column went in (str stays str, Int64 Int64, float32 float32)
+            df[name] = df[name].astype(dtype)
+        elif kind == "integer":  # version-2 files: no dtypes
             df[name] = df[name].astype(np.int64)
         elif kind == "bool":
             df[name] = df[name].astype(bool)
@@ -750,6 +938,23 @@ def _file_revision(path: Path) -> int | None:
     return rev
 
 
+def _validator(version: int):
+    """A schema validator whose "integer" is an int, never a float such as 1.0 (nor a bool)."""
+    import copy
+
+    import jsonschema
+
+    base = jsonschema.Draft202012Validator
+    strict = jsonschema.validators.extend(base, type_checker=base.TYPE_CHECKER.redefine(
+        "integer", lambda checker, v: type(v) is int))
+    schema = CAMPAIGN_SCHEMA
+    if version == 2:  # before spec_sha256
+        schema = copy.deepcopy(CAMPAIGN_SCHEMA)
+        schema["required"].remove("spec_sha256")
+        schema["properties"]["version"]["const"] = 2
+    return strict(schema)
+
+
 def _read_campaign_file(path) -> dict:
     """Parse and validate a campaign file against :data:`CAMPAIGN_SCHEMA` (the one place)."""
     import jsonschema
@@ -760,10 +965,14 @@ def _read_campaign_file(path) -> dict:
         raise CampaignFileError(f"{path} is not a readable campaign file: {type(e).__name__}: {e}"[:500]) from None
     if not isinstance(data, dict) or data.get("format") != FILE_FORMAT:
         raise CampaignFileError(f"{path} is not an icee-bo campaign file (expected format {FILE_FORMAT!r})")
-    if data.get("version") != FILE_VERSION or isinstance(data.get("version"), bool):
-        raise CampaignFileError(f"{path} has campaign file version {data.get('version')!r}; this icee-bo reads {FILE_VERSION}")
+    version = data.get("version")
+    if type(version) is not int or version not in (2, FILE_VERSION):  # 2.0 or True is not a version
+        raise CampaignFileError(f"{path} has campaign file version {version!r}; this icee-bo reads 2 and {FILE_VERSION}")
+    if version == 2:
+        warnings.warn(f"{path} is a version-2 campaign file: its column spec is not checked for edits; "
+                      "saving it again writes version 3", UserWarning, stacklevel=3)
     try:
-        jsonschema.validate(data, CAMPAIGN_SCHEMA)
+        _validator(version).validate(data)
     except jsonschema.ValidationError as e:
         field = "".join(f"[{p}]" if isinstance(p, int) else f".{p}" for p in e.absolute_path).lstrip(".") or "(top level)"
         raise CampaignFileError(f"{path}: field {field}: {e.message}"[:500]) from None

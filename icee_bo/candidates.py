@@ -7,7 +7,7 @@ import hashlib
 import numpy as np
 from icee_bo.errors import InputError
 
-__all__ = ["as_candidate_array", "to_unit_cube", "fingerprint", "to_minimized", "is_log_scaled"]
+__all__ = ["as_candidate_array", "as_index_list", "check_exact_integers", "to_unit_cube", "fingerprint", "to_minimized", "is_log_scaled"]
 
 
 def as_candidate_array(candidates, d_max: int | None = None) -> np.ndarray:
@@ -21,10 +21,21 @@ def as_candidate_array(candidates, d_max: int | None = None) -> np.ndarray:
         ValueError: empty, not 2-D, non-numeric, NaN/inf, or ``d > d_max``.
     """
     if hasattr(candidates, "detach"):  # torch tensor
-        candidates = candidates.detach().cpu().numpy()
+        t = candidates.detach().cpu()
+        if t.is_complex():
+            raise InputError(f"candidates must be real numbers, got a complex tensor ({t.dtype})")
+        # bfloat16 and other float types numpy cannot hold: float64 holds them exactly
+        candidates = (t.double() if t.is_floating_point() else t).numpy()
     try:
-        X = np.asarray(candidates, dtype=np.float64)
+        A = np.asarray(candidates)
+        if A.dtype.kind == "c" or (A.dtype.kind == "O" and any(isinstance(v, complex) for v in A.flat)):
+            raise InputError(f"candidates must be real numbers, got complex values ({A.dtype}); "
+                             "pass the real and imaginary parts as separate columns")
+        check_exact_integers(A, "candidates")
+        X = np.asarray(A, dtype=np.float64)
     except (TypeError, ValueError) as e:
+        if isinstance(e, InputError):
+            raise
         raise InputError(f"candidates must be a numeric (N, d) array-like; could not convert: {e}") from None
     if X.ndim != 2:
         raise InputError(f"candidates must be a 2-D (N, d) array, got {X.ndim} dimensions with {X.shape=}")
@@ -37,6 +48,44 @@ def as_candidate_array(candidates, d_max: int | None = None) -> np.ndarray:
     if d_max is not None and X.shape[1] > d_max:
         raise InputError(f"candidates have d={X.shape[1]} columns, but the model supports at most d_max={d_max}")
     return X
+
+
+MAX_EXACT_INT = 2**53  # the largest magnitude below which float64 holds every integer exactly
+
+
+def check_exact_integers(values, what: str) -> None:
+    """Refuse integers that float64 cannot hold exactly (beyond 2^53): distinct values would merge.
+
+    Raises:
+        InputError: naming ``what`` and the largest magnitude found.
+    """
+    A = np.asarray(values)
+    if A.size == 0:
+        return
+    if A.dtype.kind in "iu":
+        big = max(abs(int(A.max())), abs(int(A.min())))
+    elif A.dtype.kind == "O":
+        big = max((abs(v) for v in A.flat if isinstance(v, (int, np.integer)) and not isinstance(v, bool)), default=0)
+    else:
+        return
+    if big > MAX_EXACT_INT:
+        raise InputError(f"{what} hold integers up to {big}, beyond 2^53 = {MAX_EXACT_INT}, which float64 cannot "
+                         "represent exactly (distinct values would merge); encode them as strings or rescale them")
+
+
+def as_index_list(values, what: str) -> list:
+    """``values`` (a list, tuple, range or 1-D array of indices) as a list; a scalar, a string or
+    a mapping is refused, so that ``enqueue(5)`` says what is wrong.
+
+    Raises:
+        InputError: naming ``what``.
+    """
+    if isinstance(values, (str, bytes, dict)) or (hasattr(values, "__array__") and np.ndim(values) != 1):
+        raise InputError(f"{what} must be a list of candidate indices, got {values!r}")
+    try:
+        return list(values)
+    except TypeError:
+        raise InputError(f"{what} must be a list of candidate indices, got {values!r}") from None
 
 
 def to_unit_cube(X: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:

@@ -12,6 +12,7 @@ points, and the maximisation sign (converted once, at its boundary).
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Protocol, Sequence
@@ -19,10 +20,10 @@ from typing import Any, Callable, Protocol, Sequence
 import numpy as np
 import torch
 
-from icee_bo.candidates import as_candidate_array, to_minimized
+from icee_bo.candidates import as_candidate_array, as_index_list, to_minimized
 from icee_bo.checkpoints import load_model
-from icee_bo.decision import MODES, CandidateScorer, check_scoring_settings, choose, fantasy_history
-from icee_bo.errors import DecisionError, IceeBoError, InputError, LoopError
+from icee_bo.decision import MODES, CandidateScorer, _is_int, check_scoring_settings, choose, fantasy_history
+from icee_bo.errors import CallbackError, DecisionError, EvaluationError, InputError, OptimizationInterrupted
 from icee_bo.model import ICEEModel
 
 __all__ = ["Proposer", "OptimizationResult", "EvaluationError", "CallbackError", "OptimizationInterrupted",
@@ -48,14 +49,17 @@ class Proposer(Protocol):
         """
 
     def propose(self, state: Any, index: np.ndarray, y: np.ndarray, excluded: np.ndarray, q: int,
-                rng: np.random.Generator) -> np.ndarray:
+                rng: np.random.Generator, pending: np.ndarray | None = None) -> np.ndarray:
         """Next ``q`` distinct candidate indices.
 
         Args:
             state: what :meth:`prepare` returned for this candidate set.
             index: ``(t,)`` evaluated indices (t >= 1); y: ``(t,)`` float64 values (lower is better);
-            excluded: ``(N,)`` bool, True for evaluated and pending candidates;
-            q: how many; rng: the campaign's random stream.
+            excluded: ``(N,)`` bool, True for evaluated, pending and failed candidates (never proposed);
+            q: how many; rng: the campaign's random stream;
+            pending: ``(p,)`` sorted indices asked and not yet told (failed ones are not pending:
+                they are excluded, and no value is imagined for them); None: every excluded
+                candidate not in ``index`` (for callers that track no failures).
 
         Returns:
             ``(q,)`` int64 indices, none of them excluded.
@@ -105,31 +109,40 @@ class OptimizationResult:
         return float(self.y[self._best()])
 
 
-class EvaluationError(LoopError):
-    """``f`` raised or returned a non-finite value. ``.result`` holds every evaluation made before it."""
+def _is_real(v) -> bool:
+    """A real number (int or float), not a bool or a string."""
+    return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
 
-class CallbackError(LoopError):
-    """The callback raised. ``.result`` holds every evaluation made, including the last one."""
+def _check_device(device) -> torch.device:
+    """``device`` as a torch device this build can use (an ``InputError`` naming it otherwise)."""
+    try:
+        dev = torch.device(device)
+    except (TypeError, ValueError, RuntimeError):
+        raise InputError(f"device must be a torch device such as 'cpu' or 'cuda:0', got {device!r}") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        raise InputError(f"device {device!r}: this torch build has no usable CUDA device "
+                         f"(torch {torch.__version__}, CUDA {torch.version.cuda}); use device='cpu'")
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise InputError(f"device {device!r}: only {torch.cuda.device_count()} CUDA device(s) are visible")
+    if dev.type == "mps" and not torch.backends.mps.is_available():
+        raise InputError(f"device {device!r}: MPS is not available on this machine; use device='cpu'")
+    return dev
 
 
-class OptimizationInterrupted(KeyboardInterrupt):
-    """Ctrl-C (``KeyboardInterrupt``) during ``minimize``; ``.result`` holds every evaluation made.
-
-    A subclass of ``KeyboardInterrupt``, so it still stops a program that does not catch it.
-    """
-
-    def __init__(self, message: str, result: OptimizationResult):
-        super().__init__(message)
-        self.result = result
+def _pending(excluded, index, pending) -> np.ndarray:
+    """The pending indices a proposer conditions on: ``pending``, or (None) every excluded, unevaluated one."""
+    if pending is None:
+        return np.setdiff1d(np.nonzero(np.asarray(excluded))[0], index)
+    return np.asarray(pending, dtype=np.int64)
 
 
 def _check_initial(initial_indices, N: int, budget: int) -> list[int]:
-    init = list(initial_indices)
+    init = as_index_list(initial_indices, "initial_indices")
     if not init:
         raise InputError("initial_indices must not be empty (leave it None for a random start)")
     for i in init:
-        if isinstance(i, (bool, np.bool_)) or not isinstance(i, (int, np.integer)):
+        if not _is_int(i):
             raise InputError(f"initial_indices must be integers, got {i!r}")
     bad = [int(i) for i in init if not 0 <= int(i) < N]
     if bad:
@@ -167,13 +180,17 @@ def run_minimize(
 
     X = as_candidate_array(candidates, getattr(proposer, "d_max", None))
     N = X.shape[0]
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or not 1 <= budget <= N:
+    if not callable(f):
+        raise InputError(f"f must be callable (a function of one candidate row or index), got {f!r}")
+    if callback is not None and not callable(callback):
+        raise InputError(f"callback must be callable or None, got {callback!r}")
+    if not _is_int(budget) or not 1 <= budget <= N:
         raise InputError(f"budget must be an integer in [1, N={N}], got {budget!r}")
-    if time_limit is not None and not time_limit > 0:
-        raise InputError(f"time_limit must be positive seconds, got {time_limit!r}")
-    if target is not None and not (isinstance(target, (int, float, np.number)) and math.isfinite(float(target))):
+    if time_limit is not None and not (_is_real(time_limit) and time_limit > 0):
+        raise InputError(f"time_limit must be positive seconds (a number), got {time_limit!r}")
+    if target is not None and not (_is_real(target) and math.isfinite(float(target))):
         raise InputError(f"target must be a finite number, got {target!r}")
-    if isinstance(n_init, bool) or not isinstance(n_init, (int, np.integer)) or not 1 <= n_init <= budget:
+    if not _is_int(n_init) or not 1 <= n_init <= budget:
         raise InputError(f"n_init must be an integer in [1, budget={budget}], got {n_init!r}")
     camp = Campaign(X, maximize=maximize, seed=seed, optimizer=proposer, n_init=n_init, log=None, categorical=categorical)
     if initial_indices is not None:
@@ -348,6 +365,10 @@ class Optimizer(MinimizeMixin):
             raise InputError(f"mode must be one of {MODES}, got {mode!r}")
         if batch not in BATCH_SCHEMES:
             raise InputError(f"batch must be one of {BATCH_SCHEMES}, got {batch!r}")
+        if not (model is None or isinstance(model, (ICEEModel, str, os.PathLike))):
+            raise InputError(f"model must be an ICEEModel, a checkpoint folder (str or path) or None for the shipped "
+                             f"model, got {type(model).__name__} {model!r}"[:300])
+        _check_device(device)
         # where the weights came from (None for a model object): saved in campaign files
         self.model_path = None if isinstance(model, ICEEModel) else str(model) if model is not None else None
         self.model = model if isinstance(model, ICEEModel) else load_model(model, device=device)
@@ -386,9 +407,9 @@ class Optimizer(MinimizeMixin):
         idx = torch.as_tensor(np.asarray(index), dtype=torch.long).view(1, -1)
         return state.log_scores(idx, torch.as_tensor(np.asarray(y, dtype=np.float64)).view(1, -1))[0]
 
-    def propose(self, state, index, y, excluded, q, rng):
-        """See :class:`Proposer`. Pending points (excluded but not in ``index``) are never proposed;
-        with ``batch="fantasy"`` they are also fantasised at the incumbent value."""
+    def propose(self, state, index, y, excluded, q, rng, pending=None):
+        """See :class:`Proposer`. Pending points are never proposed; with ``batch="fantasy"`` they
+        are also fantasised at the incumbent value (failed points are only excluded)."""
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
         excl = torch.as_tensor(np.asarray(excluded, dtype=bool)).view(1, -1)
         index = np.asarray(index, dtype=np.int64)
@@ -396,7 +417,7 @@ class Optimizer(MinimizeMixin):
         if self.batch == "sample" and q > 1:
             # q draws from exp(score) without replacement, whatever the single-point mode
             return choose(self.log_scores(state, index, y).view(1, -1), excl, "sample", gen, q)[0].numpy()
-        pending = np.setdiff1d(np.nonzero(np.asarray(excluded))[0], index)
+        pending = _pending(excluded, index, pending)
         hist_i, hist_y = fantasy_history(index, y, pending)
         chosen: list[int] = []
         excl = excl.clone()

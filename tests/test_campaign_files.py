@@ -88,9 +88,9 @@ def test_export_repr_and_plot(df, tmp_path, tiny_model):
     camp.tell(a[0], 0.5)
     camp.mark_failed(a[1])
     out = camp.to_dataframe()
-    assert list(out["status"]) == ["pending", "told", "told", "failed"]
-    assert list(out["replicates"])[1:3] == [1, 2] and "max_depth" in out and "label" in out
-    assert out["told_at"].notna().sum() == 3
+    assert list(out["trial_status"]) == ["pending", "told", "told", "failed"]
+    assert list(out["trial_replicates"])[1:3] == [1, 2] and "max_depth" in out and "trial_label" in out
+    assert out["trial_told_at"].notna().sum() == 3
     camp.to_csv(tmp_path / "c.csv")
     assert len(pd.read_csv(tmp_path / "c.csv")) == 4
     assert "told=1" in repr(camp) and "pending=1" in repr(camp) and "best=0.4" in repr(camp)

@@ -25,7 +25,7 @@ from botorch.models import SingleTaskGP
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from icee_bo.errors import DecisionError, InputError
-from icee_bo.optimizer import MinimizeMixin
+from icee_bo.optimizer import MinimizeMixin, _pending
 from icee_bo.values import standardize
 
 __all__ = ["GPEI", "GPPI", "GPUCB", "GPThompson", "fit_gp"]
@@ -82,14 +82,14 @@ class _GPProposer(MinimizeMixin):
     def _free(self, excluded) -> np.ndarray:
         return np.nonzero(~np.asarray(excluded))[0]
 
-    def propose(self, state, index, y, excluded, q, rng):
+    def propose(self, state, index, y, excluded, q, rng, pending=None):
         """One point: the analytic acquisition maximised over the free candidates. Several points,
         or any pending ones: BoTorch's sequential greedy ``optimize_acqf_discrete`` on the MC
-        acquisition with the pending points as ``X_pending``."""
+        acquisition with the pending points as ``X_pending`` (failed points are only excluded)."""
         index = np.asarray(index)
         model = fit_gp(state[index], y)
         free = self._free(excluded)
-        pending = np.setdiff1d(np.nonzero(np.asarray(excluded))[0], index)
+        pending = _pending(excluded, index, pending)
         if q > 1 or len(pending):
             return self._propose_batch(model, state, index, y, free, pending, q, rng)
         acq = self.acquisition(model, _standardized(y))
@@ -186,7 +186,7 @@ class GPThompson(_GPProposer):
     def __init__(self, max_joint: int = 2048):
         self.max_joint = max_joint
 
-    def propose(self, state, index, y, excluded, q, rng):
+    def propose(self, state, index, y, excluded, q, rng, pending=None):
         """``q`` joint posterior draws; each gives its argmax among the points not yet chosen."""
         model = fit_gp(state[np.asarray(index)], y)
         free = self._free(excluded)

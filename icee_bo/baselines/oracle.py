@@ -69,7 +69,7 @@ class OracleGP(MinimizeMixin):
         return (torch.as_tensor(h.lengthscale, dtype=torch.float64).view(1, -1), torch.tensor([h.outputscale]),
                 torch.tensor([h.kernel]), torch.tensor([h.noise_std]))
 
-    def propose(self, state, index, y, excluded, q, rng):
+    def propose(self, state, index, y, excluded, q, rng, pending=None):
         if q != 1:
             raise InputError(f"{self.name} proposes one point at a time, got {q=}")
         index, y = np.asarray(index), np.asarray(y, dtype=np.float64)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from icee_bo.errors import InputError
-from icee_bo.optimizer import MinimizeMixin
+from icee_bo.optimizer import MinimizeMixin, _pending
 
 __all__ = ["TPE", "GRID_LEVELS"]
 
@@ -105,7 +105,7 @@ class TPE(MinimizeMixin):
                 dist += (Xf[:, j] - target) ** 2
         return int(free[np.argmin(dist)])
 
-    def propose(self, state: _Space, index, y, excluded, q, rng):
+    def propose(self, state: _Space, index, y, excluded, q, rng, pending=None):
         optuna = _optuna()
         excluded = np.array(excluded, dtype=bool)
         if int((~excluded).sum()) < q:
@@ -115,7 +115,7 @@ class TPE(MinimizeMixin):
         study = optuna.create_study(sampler=sampler, direction="minimize")
         study.add_trials([optuna.trial.create_trial(params=self._params(state, int(i)), distributions=dists,
                                                     value=float(v)) for i, v in zip(index, y)])
-        pending = np.setdiff1d(np.nonzero(excluded)[0], np.asarray(index))
+        pending = _pending(excluded, index, pending)  # running trials (failed points are only excluded)
         study.add_trials([optuna.trial.create_trial(params=self._params(state, int(i)), distributions=dists,
                                                     state=optuna.trial.TrialState.RUNNING) for i in pending])
         picks = []
