@@ -138,7 +138,9 @@ def history_features(y: torch.Tensor, valid: torch.Tensor, kind: str = "z") -> t
     ``y`` is standardised by :func:`standardize` (float64), so features (and hence decisions)
     do not change under ``y -> a y + b`` with ``a > 0``. With ``kind="z+rank"`` a fifth
     feature, the normal score ``Φ^{-1}((rank - 1/2) / t)`` of each value, is unchanged by
-    any increasing transform of ``y``.
+    any increasing transform of ``y``. Ranks and the best flag are taken from the raw values
+    in float64, before any scaling: an outlier (a 1e300 penalty) shrinks the other values'
+    z-scores to one float but does not merge their ranks or flag them all best.
 
     Args:
         y: ``(S, T)`` values, lower is better; entries where ``valid`` is False are ignored.
@@ -146,21 +148,21 @@ def history_features(y: torch.Tensor, valid: torch.Tensor, kind: str = "z") -> t
         kind: one of :data:`VALUE_FEATURES`.
 
     Returns:
-        ``(S, T, 4 or 5)`` float32 features: z, z - min z, 1[z == min z], log(1 + t)[, rank score]
+        ``(S, T, 4 or 5)`` float32 features: z, z - min z, 1[y == min y], log(1 + t)[, rank score]
         (``"rank"``: the normal score in place of z in the first three).
     """
     z64 = standardize(y, valid)[0]
+    key = torch.where(valid, y.to(torch.float64), math.inf)  # raw values: ranks and the best flag
     v = valid.float()
     n = v.sum(1, keepdim=True).clamp_min(1.0)
     zmin = torch.where(valid, z64, math.inf).min(1, keepdim=True).values
     gap = (z64 - zmin).float()
-    is_best = (gap <= 0).float()
+    is_best = (key <= key.min(1, keepdim=True).values).float()
     z = z64.float()
     logt = torch.log1p(n).expand_as(z) / math.log(101.0)
     if kind == "z":
         return torch.stack([z, gap, is_best, logt], dim=-1) * v.unsqueeze(-1)
     # rank with ties averaged: count of smaller plus half the equal ones (O(T^2), T <= a few hundred)
-    key = torch.where(valid, z64, math.inf)
     less = (key.unsqueeze(2) > key.unsqueeze(1)).to(torch.float64)  # (S, T, T): key_j < key_i
     equal = (key.unsqueeze(2) == key.unsqueeze(1)).to(torch.float64)
     rank = (less * valid.unsqueeze(1)).sum(2) + 0.5 * (equal * valid.unsqueeze(1)).sum(2)  # in (0, t)
