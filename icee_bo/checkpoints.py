@@ -3,6 +3,16 @@
 Loading reads only tensors (safetensors) and JSON, never pickled code. The optional
 trainer state (optimizer moments) is written by this package and read back with
 ``torch.load(weights_only=True)``.
+
+``config.json`` carries the SHA-256 of the weights (``weights_sha256``) and of itself
+(``config_sha256``, over every other entry), so an edited config is refused like edited
+weights. Checkpoints written before ``config_sha256`` existed load without that check.
+
+A save is one commit: every file is written into ``<folder>/.staged.tmp``, which is renamed
+to ``<folder>/.staged`` once complete, and the files are then moved into place one by one.
+A process killed at any point leaves either the old checkpoint or the new one: a reader
+takes each file from ``.staged`` while it is there (:func:`checkpoint_file`), and the next
+save finishes the move first.
 """
 
 from __future__ import annotations
@@ -12,8 +22,9 @@ import hashlib
 import json
 import math
 import os
+import shutil
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import torch
 from safetensors.torch import load_file, save_file
@@ -22,14 +33,15 @@ from icee_bo.errors import CheckpointError
 from icee_bo.model import ICEEModel, ModelConfig
 
 __all__ = ["FORMAT_VERSION", "CheckpointError", "save_model", "load_model", "read_config", "default_model_path",
-           "model_digest"]
+           "model_digest", "config_digest", "checkpoint_file", "seal_config"]
 
-FORMAT_VERSION = 2  # 2: config.json carries the weights' SHA-256
+FORMAT_VERSION = 2  # 2: config.json carries the weights' SHA-256 (and, since later, its own as config_sha256)
 # sizes a config may ask for before anything is allocated (the shipped model is far below them)
 LIMITS = {"d_max": 64, "width": 4096, "heads": 64, "history_layers": 64, "candidate_layers": 64, "mlp_ratio": 16}
 MAX_PARAMETERS = 200_000_000
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
+STAGED = ".staged"  # a complete new checkpoint whose files are being moved into place
 
 
 def default_model_path() -> Path:
@@ -37,31 +49,84 @@ def default_model_path() -> Path:
     return Path(__file__).parent / "default_model"
 
 
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
+def checkpoint_file(folder: str | os.PathLike, name: str) -> Path:
+    """Path of checkpoint file ``name`` in ``folder``: the staged copy while a save is being moved
+    into place (so a reader never mixes two saves), else the file itself."""
+    staged = Path(folder) / STAGED / name
+    return staged if staged.is_file() else Path(folder) / name
 
 
-def save_model(folder: str | os.PathLike, model: ICEEModel, extra: dict[str, Any] | None = None) -> Path:
-    """Write ``model.safetensors`` and ``config.json`` into ``folder`` (atomically each).
+def _finish_commit(folder: Path) -> None:
+    """Move a complete staged save's remaining files into place (idempotent: safe to redo after a kill)."""
+    staged = folder / STAGED
+    if not staged.is_dir():
+        return
+    for f in sorted(staged.iterdir()):
+        os.replace(f, folder / f.name)
+    staged.rmdir()
+
+
+def _fsynced(path: Path) -> None:
+    with open(path, "rb") as fh:
+        os.fsync(fh.fileno())
+
+
+def save_model(folder: str | os.PathLike, model: ICEEModel, extra: dict[str, Any] | None = None,
+               files: dict[str, Callable[[Path], None]] | None = None) -> Path:
+    """Write ``model.safetensors`` and ``config.json`` (and ``files``) into ``folder`` as one commit.
 
     Args:
         folder: destination folder (created).
         model: the model.
         extra: JSON-serialisable metadata stored under ``"extra"`` (e.g. training config).
+        files: more files of the same commit, ``name -> write(path)`` (e.g. the trainer state).
 
     Returns:
         The folder.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    _finish_commit(folder)  # an earlier save killed half-way: complete it before starting anew
+    tmp = folder / (STAGED + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)  # a save killed before it was complete: never used
+    tmp.mkdir()
     tensors = {k: v.detach().cpu().contiguous() for k, v in model.state_dict().items()}
-    _atomic_write(folder / WEIGHTS, lambda p: save_file(tensors, str(p)))
+    save_file(tensors, str(tmp / WEIGHTS))
     cfg = {"format_version": FORMAT_VERSION, "model": dataclasses.asdict(model.cfg),
-           "weights_sha256": _sha256(folder / WEIGHTS), "extra": extra or {}}
-    _atomic_write(folder / CONFIG, lambda p: p.write_text(json.dumps(cfg, indent=2)))
+           "weights_sha256": _sha256(tmp / WEIGHTS), "extra": extra or {}}
+    cfg["config_sha256"] = config_digest(cfg)
+    (tmp / CONFIG).write_text(json.dumps(cfg, indent=2))
+    for name, write in (files or {}).items():
+        write(tmp / name)
+    for f in tmp.iterdir():
+        _fsynced(f)
+    os.replace(tmp, folder / STAGED)  # the commit point
+    _finish_commit(folder)
     return folder
+
+
+def config_digest(cfg: dict[str, Any]) -> str:
+    """SHA-256 of a ``config.json`` object without its ``config_sha256`` entry (canonical JSON)."""
+    body = {k: v for k, v in cfg.items() if k != "config_sha256"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def seal_config(folder: str | os.PathLike) -> bool:
+    """Add ``config_sha256`` to a checkpoint saved without one, after checking that it loads.
+
+    Returns True when the file was changed (False: it already had one). The weights are not touched.
+    """
+    load_model(folder)
+    path = Path(folder) / CONFIG
+    cfg = json.loads(path.read_text())
+    if "config_sha256" in cfg:
+        return False
+    cfg["config_sha256"] = config_digest(cfg)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(cfg, indent=2))
+    os.replace(tmp, path)
+    return True
 
 
 def model_digest(model: ICEEModel) -> str:
@@ -114,7 +179,7 @@ def _model_config(data: Any, where: Path) -> ModelConfig:
 
 def read_config(folder: str | os.PathLike) -> dict[str, Any]:
     """Read and validate a checkpoint's ``config.json``."""
-    path = Path(folder) / CONFIG
+    path = checkpoint_file(folder, CONFIG)
     if not path.is_file():
         raise CheckpointError(f"No {CONFIG} in {str(folder)!r}: not an icee-bo checkpoint folder")
     try:
@@ -128,19 +193,22 @@ def read_config(folder: str | os.PathLike) -> dict[str, Any]:
         )
     if not isinstance(cfg.get("weights_sha256"), str):
         raise CheckpointError(f"{path} has no 'weights_sha256' string: the weights cannot be verified")
+    if "config_sha256" in cfg and not isinstance(cfg["config_sha256"], str):
+        raise CheckpointError(f"{path}: 'config_sha256' must be a string, got {cfg['config_sha256']!r}")
     return cfg
 
 
 def load_model(folder: str | os.PathLike | None = None, device: str | torch.device = "cpu") -> ICEEModel:
     """Load a model saved by :func:`save_model` (default: the shipped model).
 
-    The config is validated (types, sizes) before the model is built, the weights file must
-    match the SHA-256 recorded in ``config.json``, and every weight must be finite.
+    The config is validated (types, sizes) before the model is built, it must match its own
+    ``config_sha256`` (when it has one), the weights file must match the SHA-256 recorded in
+    ``config.json``, and every weight must be finite.
 
     Raises:
         CheckpointError: missing files, wrong format version, a malformed or absurdly sized
-            config, weights whose checksum does not match, non-finite weights, or weights that
-            do not match the config.
+            config, a config or weights whose checksum does not match, non-finite weights, or
+            weights that do not match the config.
 
     Example:
         >>> from icee_bo import load_model
@@ -152,7 +220,10 @@ def load_model(folder: str | os.PathLike | None = None, device: str | torch.devi
     if "model" not in cfg:
         raise CheckpointError(f"{folder / CONFIG} has no 'model' entry")
     mcfg = _model_config(cfg["model"], folder / CONFIG)
-    weights = folder / WEIGHTS
+    if "config_sha256" in cfg and config_digest(cfg) != cfg["config_sha256"]:
+        raise CheckpointError(f"{folder / CONFIG} does not match its own config_sha256: edited after saving "
+                              "(the model settings may not be the ones its weights were trained with)")
+    weights = checkpoint_file(folder, WEIGHTS)
     if not weights.is_file():
         raise CheckpointError(f"No {WEIGHTS} in {str(folder)!r}")
     digest = _sha256(weights)
