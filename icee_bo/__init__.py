@@ -10,7 +10,7 @@ __all__ = ["Optimizer", "Campaign", "OptimizationResult", "EvaluationError", "IC
 __version__ = "0.1.0"
 
 _WHERE = {"Campaign": "icee_bo.campaign", "load_model": "icee_bo.checkpoints", "ICEEModel": "icee_bo.model",
-          "ModelConfig": "icee_bo.model", "EvaluationError": "icee_bo.optimizer", "OptimizationResult": "icee_bo.optimizer",
+          "ModelConfig": "icee_bo.model", "EvaluationError": "icee_bo.errors", "OptimizationResult": "icee_bo.optimizer",
           "Optimizer": "icee_bo.optimizer"}
 
 
