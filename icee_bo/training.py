@@ -26,24 +26,25 @@ import json
 import math
 import os
 import signal
+import sys
 import threading
 import time
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
 import torch
 import torch.nn.functional as F
 
-from icee_bo.checkpoints import load_model, save_model
+from icee_bo.checkpoints import checkpoint_file, load_model, save_model
 from icee_bo.config import TrainConfig, config_to_dict, dump_config
 from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
 from icee_bo.decision import CandidateScorer, choose
-from icee_bo.errors import TrainingError
+from icee_bo.errors import InputError, TrainingError
 from icee_bo.model import ICEEModel
 from icee_bo.warm_start import warm_start
 from icee_bo.priors import GPPrior, TaskBatch
-from icee_bo.errors import InputError
 
 __all__ = ["batch_loss", "validation_auc", "train", "TrainingError"]
 
@@ -121,8 +122,17 @@ def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | No
     A fixed set of ``cfg.val_tasks`` tasks with ``cfg.val_n`` candidates each, from a stream no
     training step uses (from ``sampler`` if given, else the GP prior ``cfg.prior``); the
     dimension cycles through ``prior.d_min..d_max`` for GP tasks. Every task starts from one
-    random point.
+    random point. The model is left in the mode (train or eval) it was found in.
     """
+    was_training = model.training
+    try:
+        return _validation_auc(model, cfg, sampler, acquisition, mode, shortlist)
+    finally:
+        model.train(was_training)
+
+
+def _validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | None, acquisition: str, mode: str,
+                    shortlist: int | None) -> float:
     gen = torch.Generator().manual_seed(cfg.seed + 987_654_321)
     if sampler is None:
         p = cfg.prior
@@ -151,7 +161,6 @@ def validation_auc(model: ICEEModel, cfg: TrainConfig, sampler: TaskSampler | No
     best = torch.cummin(f.gather(1, index), 1).values  # (B, budget)
     lo, hi = f.min(1, keepdim=True).values, f.max(1, keepdim=True).values
     regret = (best - lo) / (hi - lo).clamp_min(1e-12)
-    model.train()
     return float(regret[:, min(4, budget - 1):].mean())
 
 
@@ -205,7 +214,8 @@ def train(
         out: output folder.
         resume: continue from ``out``'s checkpoint with the same data stream.
         device: ``"cpu"`` or ``"cuda"`` (bf16 autocast on CUDA).
-        time_limit_s: stop (with a checkpoint) after this many seconds.
+        time_limit_s: stop (with a checkpoint) after this many seconds (a positive number); the
+            final validation comes after it.
         progress: show a progress bar.
         source: the training data, ``step -> Batch`` (default
             ``icee_bo.data.prior_batches(cfg)``, the GP prior ``cfg.prior``; a table prior is
@@ -216,10 +226,15 @@ def train(
 
     Ctrl-C (``KeyboardInterrupt``) and ``SIGTERM`` end the current step, write a checkpoint
     and a validation (so ``best/`` exists), and return; a time-limited run ends the same way.
+    The checkpoint (weights, config and trainer state, one atomic commit) is written before
+    that final validation, which is announced on stderr; a Ctrl-C while the checkpoint is
+    written waits for it, and the final validation goes on after one more Ctrl-C (a second
+    one skips it, leaving the checkpoint).
 
     Returns:
-        Summary dict: steps done, last loss, best validation AUC, throughput, and
-        ``interrupted`` (True when a signal ended the run).
+        Summary dict: steps done, last loss (of the last step trained, also when a finished run
+        is resumed), best validation AUC (None on a process that ran no validation, e.g. DDP
+        ranks other than 0), throughput, and ``interrupted`` (True when a signal ended the run).
 
     Raises:
         TrainingError: on a non-finite loss (the last good checkpoint stays in ``out``);
@@ -227,6 +242,9 @@ def train(
             from ``cfg`` (the message lists the differing keys); ``resume=False`` on a folder
             that already holds a run (nothing is overwritten).
     """
+    if time_limit_s is not None and (isinstance(time_limit_s, bool) or not isinstance(time_limit_s, (int, float))
+                                     or not math.isfinite(time_limit_s) or time_limit_s <= 0):
+        raise InputError(f"time_limit_s (--minutes) must be a positive number of seconds, got {time_limit_s!r}")
     out = Path(out)
     source = source if source is not None else prior_batches(cfg)
     rank, world = _dist()
@@ -234,17 +252,19 @@ def train(
         raise InputError(f"batch_size={cfg.batch_size} must be divisible by the world size {world}")
     dev = _device(device)
     start = 0
+    last_loss = math.nan
     if resume:
-        if not (out / TRAINER_STATE).is_file():
+        if not checkpoint_file(out, TRAINER_STATE).is_file():
             raise TrainingError(f"--resume: {out} has no {TRAINER_STATE}, so there is no run to resume "
                                 "(nothing was changed there)")
         _check_same_config(out, cfg)
         model = load_model(out, device=dev).train()
-        state = torch.load(out / TRAINER_STATE, weights_only=True, map_location=dev)
+        state = torch.load(checkpoint_file(out, TRAINER_STATE), weights_only=True, map_location=dev)
         start = int(state["step"])
-        _truncate_metrics(out / METRICS, start)
+        last_loss = _truncate_metrics(out / METRICS, start)
+        last_loss = float(state.get("loss", last_loss))  # older trainer states have no loss
     else:
-        if (out / TRAINER_STATE).is_file() or (out / "model.safetensors").is_file():
+        if checkpoint_file(out, TRAINER_STATE).is_file() or checkpoint_file(out, "model.safetensors").is_file():
             raise TrainingError(f"{out} already holds a model; pass resume=True (--resume) to continue it, "
                                 "or choose another folder")
         with torch.random.fork_rng(devices=[]):
@@ -280,12 +300,12 @@ def train(
     extra = {"train_config": config_to_dict(cfg)}
 
     def checkpoint(step: int) -> None:
+        """Weights, config and trainer state as one commit (see :mod:`icee_bo.checkpoints`)."""
         if rank != 0:
             return
-        save_model(out, model, {**extra, "step": step})
-        tmp = out / (TRAINER_STATE + ".tmp")
-        torch.save({"step": step, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "best_val": best_val}, tmp)
-        os.replace(tmp, out / TRAINER_STATE)
+        trainer = {"step": step, "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "best_val": best_val,
+                   "loss": loss_val}
+        save_model(out, model, {**extra, "step": step}, files={TRAINER_STATE: lambda p: torch.save(trainer, p)})
 
     stop_signal: list[str] = []
     previous = None
@@ -300,7 +320,7 @@ def train(
     t0 = last_ckpt = time.time()
     data_time = model_time = 0.0
     seqs = 0
-    loss_val = math.nan
+    loss_val = last_loss
     shard = cfg.batch_size * cfg.prefixes // world
     step = start
     last_val_step = -1
@@ -318,8 +338,9 @@ def train(
         return {**record, "val_auc": val, **{f"val_auc_{a}": v for a, v in aucs.items()}}
 
     interrupted = False
+    final_record = None
     try:
-        for step in range(start, cfg.steps):
+        while step < cfg.steps:
             ta = time.time()
             full = source(step)
             batch = full.rows(slice(rank * shard, (rank + 1) * shard)).to(dev)
@@ -339,17 +360,20 @@ def train(
             torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             opt.step()
             sched.step()
+            step = done = step + 1  # from here on the model holds this step: a checkpoint says so
             tc = time.time()
             data_time += tb - ta
             model_time += tc - tb
             seqs += cfg.batch_size * cfg.prefixes
-            done = step + 1
             record = None
             if done % 25 == 0 or done == cfg.steps:
                 el = max(1e-9, data_time + model_time)
                 record = {"step": done, "loss": loss_val, "lr": sched.get_last_lr()[0], "seq_per_s": seqs / el,
                           "data_share": data_time / el, "elapsed_s": time.time() - t0}
-            if rank == 0 and (done % cfg.val_every == 0 or done == cfg.steps):
+            if done == cfg.steps:
+                final_record = record  # logged with the final validation, after the checkpoint
+                record = None
+            elif rank == 0 and done % cfg.val_every == 0:
                 record = validate(done, record or {"step": done, "loss": loss_val})
             if rank == 0 and record is not None:
                 metrics.write(json.dumps(record) + "\n")
@@ -359,7 +383,6 @@ def train(
                 if record is not None:
                     bar.set_postfix(loss=f"{loss_val:.4f}", seq_s=f"{record.get('seq_per_s', 0):.0f}",
                                     val=f"{record.get('val_auc', math.nan):.4f}")
-            step = done
             if time.time() - last_ckpt > cfg.checkpoint_every_s:
                 checkpoint(done)
                 last_ckpt = time.time()
@@ -373,10 +396,18 @@ def train(
     except KeyboardInterrupt:
         interrupted = True  # the step in flight is dropped; everything before it is kept below
     try:
-        if rank == 0 and step > start and last_val_step != step and (interrupted or step < cfg.steps):
-            rec = validate(step, {"step": step})  # an interrupted or time-limited run still leaves best/
-            metrics.write(json.dumps(rec) + "\n")
-        checkpoint(step)
+        with _sigint_deferred("icee-bo: writing the checkpoint; it is nearly done"):
+            checkpoint(step)
+        if rank == 0 and step > start and last_val_step != step:
+            best_before = best_val
+            final_record = _final_validation(validate, step, final_record or {"step": step, "loss": loss_val},
+                                             cfg, out, bar)
+            if best_val != best_before:
+                with _sigint_deferred("icee-bo: writing the checkpoint; it is nearly done"):
+                    checkpoint(step)  # the trainer state's best_val, so that a resumed run keeps best/
+            interrupted = interrupted or final_record.get("val_auc") is None
+        if rank == 0 and final_record is not None:
+            metrics.write(json.dumps(final_record) + "\n")
     finally:
         if bar is not None:
             bar.close()
@@ -385,8 +416,49 @@ def train(
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     el = max(1e-9, data_time + model_time)
-    return {"steps": step, "loss": loss_val, "best_val_auc": best_val, "seq_per_s": seqs / el,
-            "data_share": data_time / el, "interrupted": interrupted}
+    return {"steps": step, "loss": loss_val, "best_val_auc": best_val if math.isfinite(best_val) else None,
+            "seq_per_s": seqs / el, "data_share": data_time / el, "interrupted": interrupted}
+
+
+@contextmanager
+def _sigint_deferred(message: str, give_way_after: int | None = None):
+    """Hold Ctrl-C (SIGINT) back while the block runs: each one prints ``message``; the
+    ``give_way_after``-th raises ``KeyboardInterrupt`` as usual (None: never). Outside the main
+    thread signals cannot be handled, so the block just runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    count = 0
+
+    def handler(*_):
+        nonlocal count
+        count += 1
+        if give_way_after is not None and count >= give_way_after:
+            raise KeyboardInterrupt
+        print(message, file=sys.stderr, flush=True)
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _final_validation(validate, step: int, record: dict, cfg: TrainConfig, out: Path, bar) -> dict:
+    """The announced last validation (so that ``best/`` exists); a second Ctrl-C skips it."""
+    msg = (f"icee-bo: checkpoint saved at step {step} in {out}; final validation on {cfg.val_tasks} tasks "
+           f"(budget {cfg.val_budget}) so that best/ is up to date")
+    if bar is not None:
+        bar.write(msg, file=sys.stderr)
+    else:
+        print(msg, file=sys.stderr, flush=True)
+    try:
+        with _sigint_deferred("icee-bo: the final validation goes on (the checkpoint is saved); "
+                              "press Ctrl-C again to skip it", give_way_after=2):
+            return validate(step, record)
+    except KeyboardInterrupt:
+        print("icee-bo: final validation skipped; the checkpoint is saved", file=sys.stderr, flush=True)
+        return record
 
 
 def _device(device: str) -> torch.device:
@@ -432,16 +504,20 @@ def _check_same_config(out: Path, cfg: TrainConfig) -> None:
         warnings.warn("--resume with changed settings: " + "; ".join(soft), RuntimeWarning, stacklevel=3)
 
 
-def _truncate_metrics(path: Path, step: int) -> None:
+def _truncate_metrics(path: Path, step: int) -> float:
     """Drop metric records after ``step`` (written after the last checkpoint), so a resumed
-    run does not log those steps twice."""
+    run does not log those steps twice; returns the last kept loss (NaN if none)."""
     if not path.is_file():
-        return
+        return math.nan
     keep = []
+    loss = math.nan
     for line in path.read_text().splitlines():
         try:
-            if json.loads(line).get("step", 0) <= step:
+            rec = json.loads(line)
+            if rec.get("step", 0) <= step:
                 keep.append(line)
-        except json.JSONDecodeError:
+                loss = float(rec.get("loss", loss))
+        except (json.JSONDecodeError, AttributeError, TypeError, ValueError):
             continue  # a torn last line
     path.write_text("".join(k + "\n" for k in keep))
+    return loss
