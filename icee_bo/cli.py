@@ -1,4 +1,9 @@
-"""Command line: ``icee-bo demo | train | bench``. ``main()`` returns an exit code."""
+"""Command line: ``icee-bo demo | train | bench | scale``. ``main()`` returns an exit code.
+
+Building the parser imports neither torch nor the benchmarks (each command imports what it
+needs), so ``icee-bo --help`` is quick; the bench options' lists of names are filled in only
+when ``icee-bo bench --help`` is shown.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +14,6 @@ import sys
 from pathlib import Path
 
 from icee_bo.errors import IceeBoError, InputError
-from icee_bo.errors import InputError
 
 __all__ = ["main"]
 
@@ -63,8 +67,6 @@ def _train(args: argparse.Namespace) -> int:
             raise InputError("training on logs needs objective = \"sparse\" (and model.score_rule = \"logit\") in the config")
         source = logged_batches(load_logs(args.logs, d_max=cfg.model.d_max), cfg)
     dist = False
-    import os
-
     if "RANK" in os.environ and "WORLD_SIZE" in os.environ and int(os.environ["WORLD_SIZE"]) > 1:
         import torch.distributed as td
 
@@ -82,7 +84,8 @@ def _train(args: argparse.Namespace) -> int:
             import torch.distributed as td
 
             td.destroy_process_group()
-    print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
+    if int(os.environ.get("RANK", 0)) == 0:  # one summary per run, not one per DDP process
+        print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
     return 0
 
 
@@ -214,10 +217,28 @@ def _scale(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench_names() -> dict[str, str]:
+    from icee_bo.benchmarks.runner import METHODS
+    from icee_bo.benchmarks.suites import GP_VARIANTS, SUITES
+
+    return {"@SUITES@": str(list(SUITES)), "@METHODS@": str(list(METHODS)), "@VARIANTS@": str(sorted(GP_VARIANTS))}
+
+
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Fills in the bench options' name lists (``@SUITES@``, ...) only when their help is shown."""
+
+    def _expand_help(self, action):
+        text = super()._expand_help(action)
+        if "@" in text:
+            for token, names in _bench_names().items():
+                text = text.replace(token, names)
+        return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     from icee_bo import __version__
 
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = _Formatter
     p = argparse.ArgumentParser(prog="icee-bo", description="In-context exploration-exploitation for Bayesian optimisation.",
                                 formatter_class=fmt)
     p.add_argument("--version", action="version", version=f"icee-bo {__version__}")
@@ -235,12 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--logs", default=None, help=".npz of logged trajectories (see icee_bo.logged_trajectories.save_logs)")
     t.set_defaults(func=_train)
 
-    from icee_bo.benchmarks.runner import METHODS
-    from icee_bo.benchmarks.suites import GP_VARIANTS, SUITES
-
     b = sub.add_parser("bench", help="benchmark methods on a suite under one protocol", formatter_class=fmt)
-    b.add_argument("--suite", required=True, help=f"one of {list(SUITES)}")
-    b.add_argument("--methods", nargs="+", default=["icee-greedy", "gp-ei", "random"], help=f"from {list(METHODS)}")
+    b.add_argument("--suite", required=True, help="one of @SUITES@")
+    b.add_argument("--methods", nargs="+", default=["icee-greedy", "gp-ei", "random"], help="from @METHODS@")
     b.add_argument("--budget", type=int, default=50)
     b.add_argument("--seeds", type=int, nargs="+", default=[0])
     b.add_argument("--out", required=True, help="output folder; finished runs in it are skipped")
@@ -249,7 +267,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--dims", type=int, nargs="+", default=[2], help="gp-prior: input dimensions")
     b.add_argument("--n", type=int, default=1024, help="gp-prior/synthetic: number of candidates")
     b.add_argument("--tasks", type=int, default=50, help="gp-prior: functions per dimension")
-    b.add_argument("--variant", default="in", help=f"gp-prior: one of {sorted(GP_VARIANTS)}")
+    b.add_argument("--variant", default="in", help="gp-prior: one of @VARIANTS@")
     b.add_argument("--functions", nargs="+", default=None, help="synthetic: function names (default all)")
     b.add_argument("--standard-dims-only", action="store_true", help="synthetic: only each function's standard dimension")
     b.add_argument("--design", default="random", help="synthetic: random or sobol candidates")
@@ -293,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _sigterm) if args.command != "train" else None
     try:
         return args.func(args)
+    except KeyboardInterrupt:  # first: OptimizationInterrupted is also an IceeBoError
+        print("icee-bo: interrupted", file=sys.stderr)
+        return 130
     except (IceeBoError, ValueError) as e:
         print(f"icee-bo: error: {e}", file=sys.stderr)
         return 2
@@ -300,9 +321,6 @@ def main(argv: list[str] | None = None) -> int:
         where = f" {e.filename}" if getattr(e, "filename", None) else ""
         print(f"icee-bo: error:{where}: {e.strerror or e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("icee-bo: interrupted", file=sys.stderr)
-        return 130
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
