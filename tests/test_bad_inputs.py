@@ -2,9 +2,11 @@
 
 import json
 import re
+import warnings
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 import torch
 
@@ -44,6 +46,21 @@ def _campaign_file(tmp, edit):
     edit(data)
     (tmp / "c.json").write_text(json.dumps(data))
     return Campaign.load(tmp / "c.json", optimizer=RandomSearch())
+
+
+def _other_encoding(tmp):
+    from icee_bo.model import ICEEModel, ModelConfig
+
+    model = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=1, categorical=True)).eval()
+    camp = Campaign(pd.DataFrame({"s": ["a", "b", "c"]}), optimizer=Optimizer(model=model))  # level codes
+    camp.save(tmp / "c.json")
+    return Campaign.load(tmp / "c.json", optimizer=RandomSearch())  # one-hot
+
+
+def _warns_as_error(fn):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return fn()
 
 
 def _ckpt(tmp, tiny, edit):
@@ -100,6 +117,32 @@ CASES = {
                                   CampaignFileError),
     "campaign-file-other-candidates": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("fingerprint", "0")),
                                        CampaignFileError),
+    "candidates-complex": (lambda m, t: _opt(m).minimize(f, X + 1j, budget=1), InputError),
+    "candidates-huge-integers": (lambda m, t: Campaign(np.array([[2**53 + 1], [2**53 + 2]]), optimizer=RandomSearch()),
+                                 InputError),
+    "candidates-bfloat16": (lambda m, t: _opt(m).minimize(f, torch.tensor(X, dtype=torch.bfloat16), budget=3), None),
+    "labels-not-unique": (lambda m, t: Campaign(pd.DataFrame({"a": [1.0, 2.0]}, index=[7, 7]), optimizer=RandomSearch()),
+                          InputError),
+    "label-as-position": (lambda m, t: _warns_as_error(lambda: Campaign(
+        pd.DataFrame({"a": [1.0, 2.0, 3.0]}, index=[2, 0, 1]), optimizer=RandomSearch()).tell(2, 1.0)), UserWarning),
+    "maximize-not-bool": (lambda m, t: Campaign(X, maximize="false", optimizer=RandomSearch()), InputError),
+    "seed-negative": (lambda m, t: _opt(m).minimize(f, X, budget=3, seed=-1), InputError),
+    "model-not-a-model": (lambda m, t: Optimizer(model=123), InputError),
+    "device-unavailable": (lambda m, t: Optimizer(model=m, device="cuda:99"), InputError),
+    "callback-not-callable": (lambda m, t: _opt(m).minimize(f, X, budget=3, callback=5), InputError),
+    "time-limit-not-a-number": (lambda m, t: _opt(m).minimize(f, X, budget=3, time_limit="1"), InputError),
+    "initial-scalar": (lambda m, t: _opt(m).minimize(f, X, budget=3, initial_indices=3), InputError),
+    "enqueue-scalar": (lambda m, t: Campaign(X, optimizer=RandomSearch()).enqueue(5), InputError),
+    "tell-value-overflow": (lambda m, t: Campaign(X, optimizer=RandomSearch()).tell(1, 10**400), InputError),
+    "save-unrepresentable": (lambda m, t: Campaign(pd.DataFrame({"a": [1.0, 2.0]}, index=pd.date_range("2024", periods=2)),
+                                                   optimizer=RandomSearch()).save(t / "c.json"), InputError),
+    "campaign-file-edited-spec": (lambda m, t: _campaign_file(t, lambda d: d["candidates"]["columns"][0].__setitem__(
+        "name", 5)), CampaignFileError),
+    "campaign-file-repeated-queue": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("queue", [5, 5])),
+                                     CampaignFileError),
+    "campaign-file-float-version": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("version", 3.0)),
+                                    CampaignFileError),
+    "campaign-file-other-encoding": (lambda m, t: _other_encoding(t), CampaignFileError),
     "checkpoint-absurd-size": (lambda m, t: _ckpt(t, m, _cfg_edit("width", 2**20)), CheckpointError),
     "checkpoint-malformed-config": (lambda m, t: _ckpt(t, m, _cfg_edit("width", "wide")), CheckpointError),
     "checkpoint-tampered-weights": (lambda m, t: _ckpt(t, m, lambda p: (p / "model.safetensors").write_bytes(
