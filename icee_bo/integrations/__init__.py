@@ -1,0 +1,1 @@
+"""Adapters to other optimisation frameworks; each needs its own optional extra (``icee_bo.integrations.optuna``)."""
