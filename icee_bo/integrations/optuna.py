@@ -214,10 +214,10 @@ class ICEESampler(BaseSampler):
         hist = np.array([_point(t.params, coords) for t in complete])
         y = sign * np.array([float(t.value) for t in complete])
         cand = self._candidates(coords, hist, y, rng)
-        U, index, excluded = _pool(coords, hist, pending, failed, cand)
+        U, index, pend, excluded = _pool(coords, hist, pending, failed, cand)
         cat = np.array([c.categorical for c in coords])
         state = self.optimizer.prepare(U, cat) if cat.any() else self.optimizer.prepare(U)
-        i = int(self.optimizer.propose(state, index, y, excluded, 1, rng)[0])
+        i = int(self.optimizer.propose(state, index, y, excluded, 1, rng, pending=pend)[0])
         internal = {c.name: float(c.from_unit(U[i, j])) for j, c in enumerate(coords)}
         study._storage.set_trial_system_attr(trial._trial_id, POINT_ATTR, json.dumps(internal))
         return {c.name: c.external(internal[c.name]) for c in coords}
@@ -280,7 +280,7 @@ def _point(params: dict, coords) -> np.ndarray:
 
 def _pool(coords, hist, pending, failed, cand):
     """The candidate rows: history first, then pending, then new points (rounded to the distributions,
-    deduplicated, with history, pending and failed points removed). Returns ``(U, index, excluded)``."""
+    deduplicated, with history, pending and failed points removed). Returns ``(U, index, pending, excluded)``."""
     def rounded(P):
         P = np.asarray(P, dtype=np.float64).reshape(-1, len(coords))
         return np.column_stack([c.to_unit(c.from_unit(P[:, j])) for j, c in enumerate(coords)]) if len(P) else P
@@ -295,4 +295,4 @@ def _pool(coords, hist, pending, failed, cand):
     U = np.concatenate([hist, pend, new])
     excluded = np.zeros(len(U), bool)
     excluded[: len(hist) + len(pend)] = True
-    return U, np.arange(len(hist)), excluded
+    return U, np.arange(len(hist)), np.arange(len(hist), len(hist) + len(pend)), excluded
