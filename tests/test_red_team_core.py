@@ -138,16 +138,26 @@ def _ctrl_c_during_validation(monkeypatch, times):
 
 
 def _consistent(folder):
-    """The weights, config and trainer state in ``folder`` belong to one save; returns its step."""
+    """The weights, config and trainer state in ``folder`` belong to one save, and best/ (if any)
+    loads; returns the step."""
     load_model(folder)
+    if (folder / "best").exists():
+        load_model(folder / "best")
     state = torch.load(checkpoint_file(folder, training.TRAINER_STATE), weights_only=True)
     assert read_config(folder)["extra"]["step"] == state["step"]
     return state["step"]
 
 
+def _train_to_the_end(folder):
+    try:
+        return training.train(TINY, folder, progress=False, source=_interrupt_at(7))
+    except KeyboardInterrupt:  # not raised out of pytest, which would end the session
+        pytest.fail("a Ctrl-C during the final validation escaped train()")
+
+
 def test_a_second_ctrl_c_during_the_final_validation_keeps_checkpoint_and_best(tmp_path, monkeypatch, capsys):
     _ctrl_c_during_validation(monkeypatch, times=1)
-    out = training.train(TINY, tmp_path, progress=False, source=_interrupt_at(7))
+    out = _train_to_the_end(tmp_path)
     assert out["interrupted"] and out["steps"] == 7
     assert _consistent(tmp_path) == 7
     load_model(tmp_path / "best")
@@ -157,7 +167,7 @@ def test_a_second_ctrl_c_during_the_final_validation_keeps_checkpoint_and_best(t
 
 def test_a_third_ctrl_c_skips_the_final_validation_but_not_the_checkpoint(tmp_path, monkeypatch, capsys):
     _ctrl_c_during_validation(monkeypatch, times=2)
-    out = training.train(TINY, tmp_path, progress=False, source=_interrupt_at(7))
+    out = _train_to_the_end(tmp_path)
     assert out["interrupted"] and out["steps"] == 7 and out["best_val_auc"] is None
     assert _consistent(tmp_path) == 7
     assert "skipped" in capsys.readouterr().err
@@ -168,7 +178,7 @@ class _Killed(BaseException):
     """Stands in for kill -9: nothing catches it."""
 
 
-@pytest.mark.parametrize("at", [1, 2, 3, 4])
+@pytest.mark.parametrize("at", range(1, 9))
 def test_a_kill_anywhere_in_a_save_leaves_a_loadable_resumable_run(tmp_path, monkeypatch, at):
     training.train(TINY, tmp_path, progress=False, stop_after=3)
     real, calls = os.replace, []
@@ -266,8 +276,8 @@ def test_ddp_prints_one_summary_without_inf(tmp_path):
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
            f"--master_port={_free_port()}", "-m", "icee_bo", "train", "--config", str(tmp_path / "c.toml"),
            "--out", str(tmp_path / "ddp"), "--no-progress"]
-    run = subprocess.run(cmd, check=True, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=240,
-                         capture_output=True, text=True)
+    run = subprocess.run(cmd, env={**os.environ, "OMP_NUM_THREADS": "1"}, timeout=240, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr[-3000:]
     summaries = [line for line in run.stdout.splitlines() if "best_val_auc=" in line]
     assert len(summaries) == 1 and "inf" not in summaries[0], run.stdout
 
@@ -312,3 +322,17 @@ def test_bench_help_still_lists_the_names(capsys):
         main(["bench", "--help"])
     text = capsys.readouterr().out
     assert "gp-prior" in text and "icee-greedy" in text and "@" not in text
+
+
+def test_a_run_written_before_these_changes_resumes(tmp_path):
+    """Folders of the previous code (e.g. a long run in progress): no config_sha256, no loss in the trainer state."""
+    training.train(TINY, tmp_path, progress=False, stop_after=5)
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    del cfg["config_sha256"]
+    (tmp_path / "config.json").write_text(json.dumps(cfg, indent=2))
+    state = torch.load(tmp_path / training.TRAINER_STATE, weights_only=True)
+    del state["loss"]
+    torch.save(state, tmp_path / training.TRAINER_STATE)
+    out = training.train(TINY, tmp_path, resume=True, progress=False)
+    assert out["steps"] == TINY.steps and math.isfinite(out["loss"])
+    assert "config_sha256" in read_config(tmp_path)
