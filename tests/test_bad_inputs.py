@@ -12,6 +12,7 @@ import torch
 
 from icee_bo import Campaign, EvaluationError, Optimizer
 from icee_bo.baselines import RandomSearch
+from icee_bo import training
 from icee_bo.checkpoints import load_model, save_model
 from icee_bo.config import config_from_dict, TrainConfig
 from icee_bo.errors import CampaignFileError, CheckpointError, ConfigError, DecisionError, InputError
@@ -105,6 +106,8 @@ CASES = {
     "callback-raises": (lambda m, t: _opt(m).minimize(f, X, budget=3, callback=_raise(KeyError("k"))), CallbackError),
     "ctrl-c": (lambda m, t: _opt(m).minimize(_raise(KeyboardInterrupt()), X, budget=3), OptimizationInterrupted),
     "values-huge": (lambda m, t: _opt(m).minimize(lambda x: 1e300 * f(x), X, budget=5, seed=0), None),
+    "values-outlier": (lambda m, t: _opt(m).minimize(lambda x: 1e300 if x[0] > 0.5 else f(x), X, budget=5, seed=0),
+                       None),
     "values-constant": (lambda m, t: _opt(m).minimize(lambda x: 7.0, X, budget=5, seed=0), None),
     "model-nonfinite-scores": (lambda m, t: _nan_model(m), DecisionError),
     "tell-index-out-of-range": (lambda m, t: Campaign(X, optimizer=RandomSearch()).tell(64, 1.0), InputError),
@@ -147,9 +150,11 @@ CASES = {
     "checkpoint-malformed-config": (lambda m, t: _ckpt(t, m, _cfg_edit("width", "wide")), CheckpointError),
     "checkpoint-tampered-weights": (lambda m, t: _ckpt(t, m, lambda p: (p / "model.safetensors").write_bytes(
         (p / "model.safetensors").read_bytes()[:-4] + b"\x00\x00\xc0\x7f")), CheckpointError),
+    "checkpoint-edited-config": (lambda m, t: _ckpt(t, m, _cfg_edit("value_features", "rank")), CheckpointError),
     "checkpoint-missing": (lambda m, t: load_model(t / "nothing"), CheckpointError),
     "config-unknown-key": (lambda m, t: config_from_dict(TrainConfig, {"stepz": 3}), ConfigError),
     "config-out-of-range": (lambda m, t: config_from_dict(TrainConfig, {"lr": -1.0}), ConfigError),
+    "train-minutes-nonpositive": (lambda m, t: training.train(TrainConfig(), t / "run", time_limit_s=0), InputError),
 }
 
 
