@@ -144,7 +144,7 @@ class TrainConfig:
 
 
 def config_to_dict(cfg: Any) -> dict[str, Any]:
-    """Nested dataclass -> plain dict (tuples become lists)."""
+    """Nested dataclass -> plain dict (tuples stay tuples; JSON writes them as lists)."""
     return dataclasses.asdict(cfg)
 
 
