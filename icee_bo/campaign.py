@@ -100,7 +100,8 @@ class Best:
 
 def _mean(values) -> float:
     """The mean of finite values, without overflow (two -1e308 tells average to -1e308, not -inf)."""
-    m = float(np.mean(values))
+    with np.errstate(over="ignore"):
+        m = float(np.mean(values))
     if math.isfinite(m):
         return m
     scale = max(abs(v) for v in values)

@@ -75,7 +75,7 @@ def test_candidates_are_copied(df, tmp_path):
     camp = Campaign(frame, seed=0, optimizer=RandomSearch())
     a = camp.ask(1)
     expected = df.iloc[a[0]].to_dict()
-    frame.sort_values("lr", ascending=False, inplace=True)
+    frame.loc[:, "lr"] = frame["lr"].to_numpy()[::-1]  # edits in place
     frame.loc[frame.index[0], "depth"] = 99
     frame["extra"] = 1.0  # a column added after construction
     camp.tell(a[0], 0.5)
