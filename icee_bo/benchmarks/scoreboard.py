@@ -64,7 +64,7 @@ SCOREBOARD = (
     ScoreSuite("gp-d2-noisy", "gp-prior", {"dims": (2,), "count": 30, "variant": "noisy"}, 50, (0,), (0,), 12),
     ScoreSuite("synthetic", "synthetic", {}, 50, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/synthetic-all-dims"),
     ScoreSuite("hpobench", "hpobench", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/hpobench"),
-    ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet"),
+    ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet", d=9),
     ScoreSuite("nasbench201", "nasbench201", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/nasbench201"),
     ScoreSuite("hpobench-noisy", "hpobench", {"noisy": True}, 100, (0, 1, 2), (0,), None, f"{_V3}/hpobench-noisy"),
     ScoreSuite("fcnet-noisy", "fcnet", {"noisy": True}, 100, (0, 1), (0,), None, f"{_V3}/fcnet-noisy", d=9),
