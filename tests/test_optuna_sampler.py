@@ -121,10 +121,19 @@ def test_errors_multiobjective_dimensions_categorical_and_settings():
     wide.optimize(f, n_trials=1)
     with pytest.raises(InputError, match="d_max"):
         wide.optimize(f, n_trials=1)
+    from icee_bo import Optimizer
+
+    plain = optuna.create_study(sampler=ICEESampler(optimizer=Optimizer(model="models/v2"), seed=0))
+    g = lambda t: t.suggest_float("x", 0, 1) + len(t.suggest_categorical("k", ["a", "bb"]))
+    plain.optimize(g, n_trials=1)
+    with pytest.raises(InputError, match="categorical inputs"):
+        plain.optimize(g, n_trials=1)
     with pytest.raises(InputError, match="n_candidates"):
         ICEESampler(n_candidates=0)
     with pytest.raises(InputError, match="seed"):
         ICEESampler(seed=-1)
+    with pytest.raises(InputError, match="radii"):
+        ICEESampler(radii=(0.1, -1.0))
     with pytest.raises(InputError, match="proposer"):
         ICEESampler(optimizer=123)
     with pytest.raises(ValueError):  # Optuna's own check: a log float needs low > 0
