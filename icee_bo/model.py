@@ -28,8 +28,10 @@ a training target here, not an input.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 import torch.nn.functional as F
@@ -364,6 +366,13 @@ class Screen(nn.Module):
         return self.mlp[2](hidden)
 
 
+class Outputs(NamedTuple):
+    """:meth:`ICEEModel.forward`'s outputs, each ``(S, Q, 2)`` or None where not computed."""
+
+    full: torch.Tensor | None
+    first_stage: torch.Tensor | None
+
+
 class ICEEModel(nn.Module):
     """ICEE policy network. See the module docstring for the architecture.
 
@@ -385,6 +394,39 @@ class ICEEModel(nn.Module):
         self.ln_out = nn.LayerNorm(w)
         self.head = nn.Linear(w, 2)
         self.screen = Screen(w, heads=cfg.screen_heads) if cfg.screen else None
+
+    def forward(self, batch, full: bool = True, first_stage: bool | None = None, frozen: bool = False) -> "Outputs":
+        """Outputs of the candidates ``batch.xq`` given the history ``batch.xh``, ``batch.yh``, ``batch.valid``.
+
+        The one pass the training loss takes; :class:`icee_bo.decision.CandidateScorer` runs the same
+        steps (:meth:`encode_history`, :meth:`embed_candidates`, :meth:`score`, :meth:`screen_features`,
+        :meth:`score_screen`) with the candidate part computed once per campaign and in chunks.
+
+        Args:
+            batch: anything with ``xh`` ``(S, T, d_max)``, ``yh`` ``(S, T)``, ``valid`` ``(S, T)``,
+                ``xq`` ``(S, Q, d_max)``, ``d`` ``(S,)`` and ``cat`` (``(S, d_max)`` bool or None),
+                e.g. an :class:`icee_bo.data.Batch`.
+            full: compute the full model's outputs.
+            first_stage: compute the first stage's outputs, from a detached history encoding and
+                candidate embedding (so the full model's gradient is unchanged by them); None: when
+                the model has a first stage.
+            frozen: the history encoding, candidate embedding and full outputs carry no graph (only
+                the first stage trains).
+
+        Returns:
+            :class:`Outputs`: ``full`` and ``first_stage``, each ``(S, Q, 2)`` (read by
+            :meth:`log_policy`) or None where not computed.
+        """
+        b = batch
+        with torch.no_grad() if frozen else contextlib.nullcontext():
+            memory, key_mask = self.encode_history(b.xh, b.yh, b.valid, b.d, b.cat)
+            q = self.embed_candidates(b.xq, b.d, b.cat)
+            logits = self.score(q, b.xq, memory, key_mask, b.xh, b.d, b.cat) if full else None
+        first = None
+        if first_stage or (first_stage is None and self.screen is not None):
+            cache = self.screen_features(q.detach(), b.xq, b.d, b.cat)
+            first = self.score_screen(cache, b.xq, memory.detach(), key_mask, b.xh, b.d, b.cat, b.yh, b.valid)
+        return Outputs(logits, first)
 
     def _inputs(self, x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor:
         # (S, n, D) coordinates -> (S, n, 2D or 3D) with the active-dimension mask [and categorical flags]
