@@ -203,15 +203,15 @@ class ICEESampler(BaseSampler):
         if not search_space:
             return {}
         coords = [_Coord(n, search_space[n]) for n in sorted(search_space)]
-        n_complete = sum(_has(t, coords) for t in study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
-        if n_complete < self.n_startup_trials:
+        # the relative space is the intersection over the completed trials, so they all hold it
+        if len(study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,))) < self.n_startup_trials:
             return {}
         rng = np.random.default_rng([self.seed, trial.number]) if self.seed is not None else self._rng
         trials, pending = self._snapshot(study, trial, coords)
         complete = [t for t in trials if t.state == TrialState.COMPLETE and _has(t, coords)]
-        failed = [_point(t.params, coords) for t in trials if t.state == TrialState.FAIL and _has(t, coords)]
+        failed = _points([t for t in trials if t.state == TrialState.FAIL and _has(t, coords)], coords)
         sign = -1.0 if study.direction == optuna.study.StudyDirection.MAXIMIZE else 1.0
-        hist = np.array([_point(t.params, coords) for t in complete])
+        hist = _points(complete, coords)
         y = sign * np.array([float(t.value) for t in complete])
         cand = self._candidates(coords, hist, y, rng)
         U, index, pend, excluded = _pool(coords, hist, pending, failed, cand)
@@ -238,7 +238,7 @@ class ICEESampler(BaseSampler):
                 if internal is not None and set(internal) == names:
                     points.append(np.array([c.to_unit(internal[c.name]) for c in coords]))
                 elif _has(t, coords):
-                    points.append(_point(t.params, coords))
+                    points.append(_points([t], coords)[0])
                 elif t.number < trial.number:
                     waiting = True
             if not waiting or time.monotonic() >= deadline:
@@ -274,8 +274,11 @@ def _has(t: FrozenTrial, coords) -> bool:
     return all(c.name in t.params and t.distributions.get(c.name) == c.dist for c in coords)
 
 
-def _point(params: dict, coords) -> np.ndarray:
-    return np.array([c.to_unit(c.dist.to_internal_repr(params[c.name])) for c in coords], dtype=np.float64)
+def _points(trials: list, coords) -> np.ndarray:
+    """``(len(trials), d)`` unit-cube coordinates of the trials' parameters."""
+    internal = np.array([[c.dist.to_internal_repr(t.params[c.name]) for c in coords] for t in trials],
+                        dtype=np.float64).reshape(len(trials), len(coords))
+    return np.column_stack([c.to_unit(internal[:, j]) for j, c in enumerate(coords)]) if len(trials) else internal
 
 
 def _pool(coords, hist, pending, failed, cand):
