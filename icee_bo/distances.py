@@ -1,7 +1,7 @@
 """The categorical part of the distance: weighted counts of level mismatches.
 
 One rule, shared by the prior's overlap kernel (:func:`icee_bo.priors.kernel_matrix`, weight
-``1 / lengthscale^2``) and the model's distance bias (:func:`icee_bo.model._mismatch`, weight ``1 / d``).
+``1 / lengthscale^2``) and the model's distance bias (:func:`icee_bo.attention.mismatch`, weight ``1 / d``).
 """
 
 from __future__ import annotations

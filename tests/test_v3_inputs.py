@@ -9,7 +9,8 @@ import torch
 from icee_bo import Campaign, Optimizer
 from icee_bo.decision import CandidateScorer, choose
 from icee_bo.errors import InputError
-from icee_bo.model import ICEEModel, ModelConfig, _mismatch
+from icee_bo.attention import mismatch as _mismatch
+from icee_bo.model import ICEEModel, ModelConfig
 from icee_bo.priors import GPPriorConfig, kernel_matrix, sample_gp_tasks
 from icee_bo.warm_start import warm_start
 
@@ -119,7 +120,7 @@ def test_campaign_encodes_strings_as_flagged_codes_for_a_categorical_model():
         for _ in range(12):
             (i,) = c.ask()
             c.tell(i, float(frame["lr"].iat[i] + (frame["act"].iat[i] in ("tanh", "a-tanh"))))
-        runs.append([t["index"] for t in c._trials])
+        runs.append([h["index"] for h in c.history])
     assert runs[0] == runs[1]
     # a model without categorical inputs gets one-hot columns, as before
     assert Campaign(df, optimizer=Optimizer(_model(categorical=False, d_max=8)), seed=0).X.shape == (n, 1 + 3 + 3)

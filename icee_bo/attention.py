@@ -1,0 +1,134 @@
+"""The layers of :class:`icee_bo.model.ICEEModel`: attention whose logits carry a kernel-like
+distance bias, and the positions and categorical mismatches that bias is computed from."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from icee_bo.distances import add_level_mismatch
+
+__all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch"]
+
+
+class MLP(nn.Module):
+    """Two layers with a ReLU between."""
+
+    def __init__(self, width: int, hidden: int):
+        super().__init__()
+        self.fc = nn.Linear(width, hidden)
+        self.proj = nn.Linear(hidden, width)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.proj(F.relu(self.fc(x)))
+
+
+class DistanceAttention(nn.Module):
+    """Multi-head attention whose logits are biased by ``-s_h * ||x_q - x_k||^2 / d``.
+
+    The bias is folded into the dot product instead of materialising an
+    ``(S, h, Q, K)`` bias tensor: with ``u = x / sqrt(d)``,
+    ``-s||u_q - u_k||^2 = 2s u_q.u_k - s|u_k|^2 - s|u_q|^2``, and the last term is the
+    same for every key of a query, so it cancels in the softmax, except against the
+    null key (which has no position and bias 0): the null key gets ``+s|u_q|^2``.
+    Queries and keys are augmented with ``[2s u_q, 1, s|u_q|^2]`` and
+    ``[u_k, -s|u_k|^2, 0]`` (null key: ``[0, 0, 1]``), which gives exactly the bias above.
+    """
+
+    def __init__(self, width: int, heads: int):
+        super().__init__()
+        self.heads = heads
+        self.q = nn.Linear(width, width)
+        self.kv = nn.Linear(width, 2 * width)
+        self.o = nn.Linear(width, width)
+        # scales s_h log-spaced over kernel widths the prior covers, s = softplus(raw)
+        init = torch.logspace(math.log10(2.0), math.log10(200.0), heads)
+        self.raw_scale = nn.Parameter(init + torch.log(-torch.expm1(-init)))  # softplus^-1, overflow-safe
+
+    def forward(self, xq: torch.Tensor, xkv: torch.Tensor, uq: torch.Tensor, uk: torch.Tensor,
+                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None = None) -> torch.Tensor:
+        """Args:
+            xq: ``(S, Q, w)`` queries; xkv: ``(S, K, w)`` keys/values, null token first;
+            uq: ``(S, Q, D)`` query positions / sqrt(d); uk: ``(S, K-1, D)`` key positions / sqrt(d);
+            key_mask: ``(S, 1, 1, K)`` additive mask (0 valid, -inf padding) or None;
+            mismatch: ``(S, 1, Q, K-1)`` categorical mismatches / d (the categorical part of the
+            squared distance), or None when no dimension is categorical.
+
+        Returns:
+            ``(S, Q, w)``.
+        """
+        S, Q, w = xq.shape
+        K = xkv.shape[1]
+        h, dh = self.heads, w // self.heads
+        s = F.softplus(self.raw_scale).view(1, h, 1, 1)
+        q = self.q(xq).view(S, Q, h, dh).transpose(1, 2) * dh**-0.5  # (S, h, Q, dh)
+        # a key bias adds q.b_k to every logit of a query alike (the null key included), so it
+        # cannot change the softmax; it is left out, which keeps its gradient exactly zero
+        b = self.kv.bias
+        kv_bias = torch.cat([torch.zeros_like(b[:w]), b[w:]])
+        k, v = F.linear(xkv, self.kv.weight, kv_bias).view(S, K, 2, h, dh).permute(2, 0, 3, 1, 4)  # each (S, h, K, dh)
+        uq2 = uq.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, Q, 1)
+        q_aug = torch.cat([q, (2 * s) * uq.unsqueeze(1), torch.ones_like(uq2).expand(S, h, Q, 1), s * uq2], -1)
+        uk2 = uk.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, K-1, 1)
+        k_pos = torch.cat([uk.unsqueeze(1).expand(S, h, K - 1, -1), -s * uk2, torch.zeros_like(uk2).expand(S, h, K - 1, 1)], -1)
+        k_null = torch.zeros(S, h, 1, k_pos.shape[-1], dtype=k.dtype, device=k.device)
+        k_null[..., -1] = 1.0
+        k_aug = torch.cat([k, torch.cat([k_null, k_pos], dim=2)], -1)  # (S, h, K, dh + D + 2)
+        logits = q_aug @ k_aug.transpose(-1, -2)  # (S, h, Q, K)
+        if mismatch is not None:  # the null key has no position: no mismatch
+            logits = logits - s * F.pad(mismatch, (1, 0))
+        if key_mask is not None:
+            logits = logits + key_mask
+        out = torch.softmax(logits, dim=-1) @ v  # (S, h, Q, dh)
+        return self.o(out.transpose(1, 2).reshape(S, Q, w))
+
+
+class Block(nn.Module):
+    """Pre-norm distance attention (self-attention with ``mem=None``, else cross-attention) and an MLP."""
+
+    def __init__(self, width: int, heads: int, hidden: int):
+        super().__init__()
+        self.ln_q = nn.LayerNorm(width)
+        self.attn = DistanceAttention(width, heads)
+        self.ln_m = nn.LayerNorm(width)
+        self.mlp = MLP(width, hidden)
+
+    def forward(self, x, mem, uq, uk, key_mask, mismatch=None):
+        xn = self.ln_q(x)
+        x = x + self.attn(xn, xn if mem is None else mem, uq, uk, key_mask, mismatch)
+        return x + self.mlp(self.ln_m(x))
+
+
+def positions(x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor:
+    """Positions for the distance bias: continuous coordinates divided by sqrt(d), so that
+    squared distances are per-dimension averages; categorical dimensions (``cat``) are zeroed
+    (their part of the distance is :func:`mismatch`). Columns beyond the largest active ``d``
+    are zero in every row, so they are dropped (an exact saving).
+
+    Args:
+        x: ``(S, M, D)``; d: ``(S,)``; cat: ``(S, D)`` bool or None.
+
+    Returns:
+        ``(S, M, max(d))``.
+    """
+    u = x if cat is None else x.masked_fill(cat.unsqueeze(1), 0.0)
+    return u[..., : int(d.max())] * d.float().rsqrt().view(-1, 1, 1)
+
+
+def mismatch(xq: torch.Tensor, xk: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor | None:
+    """Categorical part of the squared distance: the number of categorical dimensions whose
+    levels differ, divided by d.
+
+    Args:
+        xq: ``(S, Q, D)``; xk: ``(S, K, D)``; d: ``(S,)``; cat: ``(S, D)`` bool or None.
+
+    Returns:
+        ``(S, 1, Q, K)`` float32, or None when no dimension of any row is categorical.
+    """
+    if cat is None or not bool(cat.any()):
+        return None
+    out = torch.zeros(xq.shape[0], xq.shape[1], xk.shape[1], device=xq.device)
+    return add_level_mismatch(out, xq, xk, cat.float() / d.float().unsqueeze(1)).unsqueeze(1)
