@@ -4,10 +4,16 @@ Protocol (as HPO-B's): for each (task, seed) every method starts from the same i
 indices, gets the same budget, and is timed on its own decisions only (``step_times``
 exclude evaluation). A run that raises is recorded with ``status="failed"`` and its
 traceback, and the other runs go on. Runs already in ``runs.jsonl`` are skipped.
+
+Storage: a folder's runs are ``runs.jsonl.gz`` (committed results, gzip-compressed) and/or
+``runs.jsonl`` (plain JSON lines). :func:`read_records` reads both, the ``.gz`` first; new runs are
+always appended to the plain ``runs.jsonl`` beside it, so a compressed folder is never rewritten and
+a killed run can tear only the plain file's last line.
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 import os
 import time
@@ -135,17 +141,23 @@ def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None =
     return rec
 
 
+RUN_FILES = ("runs.jsonl.gz", "runs.jsonl")  # read in this order; new runs go to the plain one
+
+
 def read_records(out: str | os.PathLike) -> list[dict]:
-    """All records in ``out/runs.jsonl`` (a torn last line from a killed run is ignored)."""
-    path = Path(out) / "runs.jsonl"
-    if not path.is_file():
-        return []
+    """All records in ``out/runs.jsonl.gz`` then ``out/runs.jsonl`` (either may be absent; a torn
+    last line from a killed run is ignored)."""
     recs = []
-    for line in path.read_text().splitlines():
-        try:
-            recs.append(json.loads(line))
-        except json.JSONDecodeError:
+    for name in RUN_FILES:
+        path = Path(out) / name
+        if not path.is_file():
             continue
+        text = gzip.decompress(path.read_bytes()).decode() if name.endswith(".gz") else path.read_text()
+        for line in text.splitlines():
+            try:
+                recs.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
     return recs
 
 
@@ -166,7 +178,7 @@ def run_all(specs: list[dict], methods: list[str], seeds: list[int], budget: int
     Args:
         specs: task specs from :func:`~icee_bo.benchmarks.suites.build_tasks`.
         methods: names from :data:`METHODS`; seeds: seeds; budget: evaluations per run.
-        out: output folder (``runs.jsonl`` is appended to).
+        out: output folder (``runs.jsonl`` is appended to, beside any ``runs.jsonl.gz``).
         jobs: parallel worker processes (1 runs in this process; timings are cleanest then).
         model: ICEE checkpoint folder, default the shipped model.
         retry_failed: run again the runs recorded as failed.
