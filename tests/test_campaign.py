@@ -101,7 +101,7 @@ def test_interrupted_save_keeps_last_good_file(opt, X, tmp_path, monkeypatch):
     p = tmp_path / "c.json"
     camp.save(p)
     camp.tell(1, 0.5)
-    import icee_bo.campaign as cm
+    import icee_bo.core.campaign_file as cm
 
     def boom(*a, **k):
         raise KeyboardInterrupt("killed mid-write")

@@ -5,7 +5,7 @@ import importlib
 
 import pytest
 
-MODULES = ["icee_bo.checkpoints", "icee_bo.optimizer", "icee_bo.campaign", "icee_bo.baselines.gp",
+MODULES = ["icee_bo.checkpoints", "icee_bo.optimizer", "icee_bo.core.campaign", "icee_bo.core.minimize", "icee_bo.core.encoding", "icee_bo.baselines.gp",
            "icee_bo.baselines.random_search", "icee_bo.benchmarks.suites", "icee_bo.priors.gp", "icee_bo.priors.table"]
 
 

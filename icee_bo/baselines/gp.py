@@ -25,7 +25,8 @@ from botorch.models import SingleTaskGP
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
 from icee_bo.errors import DecisionError, InputError
-from icee_bo.optimizer import MinimizeMixin, _pending
+from icee_bo.core.minimize import MinimizeMixin
+from icee_bo.core.proposer import pending_of
 from icee_bo.values import standardize
 
 __all__ = ["GPEI", "GPPI", "GPUCB", "GPThompson", "fit_gp"]
@@ -89,7 +90,7 @@ class _GPProposer(MinimizeMixin):
         index = np.asarray(index)
         model = fit_gp(state[index], y)
         free = self._free(excluded)
-        pending = _pending(excluded, index, pending)
+        pending = pending_of(excluded, index, pending)
         if q > 1 or len(pending):
             return self._propose_batch(model, state, index, y, free, pending, q, rng)
         acq = self.acquisition(model, _standardized(y))

@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from icee_bo.errors import InputError
-from icee_bo.optimizer import MinimizeMixin
+from icee_bo.core.minimize import MinimizeMixin
 from icee_bo.priors import exact_expected_improvement, kernel_matrix, posterior_predictive, robust_cholesky
 
 __all__ = ["GPHyperparameters", "OracleGP", "ORACLE_RULES"]

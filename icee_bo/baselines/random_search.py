@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from icee_bo.errors import InputError
-from icee_bo.optimizer import MinimizeMixin
+from icee_bo.core.minimize import MinimizeMixin
 
 __all__ = ["RandomSearch"]
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from icee_bo.errors import InputError
-from icee_bo.optimizer import MinimizeMixin, _pending
+from icee_bo.core.minimize import MinimizeMixin
+from icee_bo.core.proposer import pending_of
 
 __all__ = ["TPE", "GRID_LEVELS"]
 
@@ -115,7 +116,7 @@ class TPE(MinimizeMixin):
         study = optuna.create_study(sampler=sampler, direction="minimize")
         study.add_trials([optuna.trial.create_trial(params=self._params(state, int(i)), distributions=dists,
                                                     value=float(v)) for i, v in zip(index, y)])
-        pending = _pending(excluded, index, pending)  # running trials (failed points are only excluded)
+        pending = pending_of(excluded, index, pending)  # running trials (failed points are only excluded)
         study.add_trials([optuna.trial.create_trial(params=self._params(state, int(i)), distributions=dists,
                                                     state=optuna.trial.TrialState.RUNNING) for i in pending])
         picks = []
