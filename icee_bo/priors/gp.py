@@ -1,6 +1,8 @@
 """GP prior over functions on a discrete candidate set.
 
-A prior is one function, :func:`sample_gp_tasks`, that returns a :class:`TaskBatch`.
+A prior is one function, :func:`sample_gp_tasks`, that returns a :class:`TaskBatch`. The
+kernels are in :mod:`icee_bo.priors.kernels`; the exact posterior of a task, with its PI and EI,
+in :mod:`icee_bo.priors.posterior`.
 Tasks are seeded from a ``torch.Generator`` so that a training run can derive its data
 stream from ``(seed, step)`` and a resumed run sees exactly the same data.
 """
@@ -12,13 +14,12 @@ import math
 from dataclasses import dataclass
 
 import torch
-from icee_bo.distances import add_level_mismatch
+
 from icee_bo.errors import ConfigError
+from icee_bo.priors.kernels import KERNELS, kernel_matrix, robust_cholesky
 
-__all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix",
-           "posterior_predictive", "exact_probability_of_improvement", "exact_expected_improvement"]
+__all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix", "KERNELS"]
 
-KERNELS = ("rbf", "matern52")
 DESIGNS = ("uniform", "sobol", "grid", "table")
 DEFAULT_DESIGNS = ("uniform", "sobol", "grid")
 
@@ -182,74 +183,6 @@ def _log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Ten
     return torch.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
 
 
-def kernel_matrix(
-    x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor, kernel: torch.Tensor,
-    cat: torch.Tensor | None = None,
-) -> torch.Tensor:
-    """Batched stationary kernel.
-
-    Args:
-        x1: ``(B, N, D)``; x2: ``(B, M, D)``; lengthscale: ``(B, D)``;
-        outputscale: ``(B,)``; kernel: ``(B,)`` index into :data:`KERNELS`;
-        cat: ``(B, D)`` bool categorical dimensions (a level mismatch adds ``1 / lengthscale^2``
-            to the squared distance), or None.
-
-    Returns:
-        ``(B, N, M)`` float64 kernel matrices.
-    """
-    ls = lengthscale.to(torch.float64).unsqueeze(1)  # (B, 1, D)
-    x1, x2 = x1.to(torch.float64), x2.to(torch.float64)
-    if cat is not None and bool(cat.any()):
-        keep = (~cat).unsqueeze(1).to(torch.float64)
-        r2 = torch.cdist(x1 * keep / ls, x2 * keep / ls).square_()
-        add_level_mismatch(r2, x1, x2, torch.where(cat, ls.squeeze(1).square().reciprocal(), 0.0))  # overlap kernel
-    else:
-        r2 = torch.cdist(x1 / ls, x2 / ls).square_()  # (B, N, M)
-    out = torch.empty_like(r2)
-    rbf = kernel == 0
-    if rbf.any():
-        out[rbf] = torch.exp(r2[rbf].mul_(-0.5))
-    if (~rbf).any():
-        r2m = r2[~rbf]
-        s5 = r2m.sqrt().mul_(math.sqrt(5.0))
-        out[~rbf] = (1.0 + s5 + (5.0 / 3.0) * r2m).mul_(torch.exp(-s5))
-    return out.mul_(outputscale.to(torch.float64).view(-1, 1, 1))
-
-
-def robust_cholesky(K: torch.Tensor, max_tries: int = 6) -> torch.Tensor:
-    """Lower factor ``L`` with ``L L^T ≈ K`` that never fails.
-
-    Tries float64 Cholesky with jitter growing from 1e-8 to 1e-3 times the mean
-    diagonal; matrices that still fail fall back to a clamped eigendecomposition
-    (``L = V sqrt(max(λ, 0))``, not triangular but a valid square root).
-
-    Args:
-        K: ``(B, N, N)`` symmetric positive semi-definite matrices.
-
-    Returns:
-        ``(B, N, N)`` float64 square roots.
-    """
-    K = K.to(torch.float64)
-    n = K.shape[-1]
-    eye = torch.eye(n, dtype=K.dtype)
-    scale = K.diagonal(dim1=-2, dim2=-1).mean(-1).clamp_min(1e-12).view(-1, 1, 1)
-    L = torch.zeros_like(K)
-    todo = torch.ones(K.shape[0], dtype=torch.bool)
-    for i in range(max_tries):
-        jitter = 1e-8 * 10.0**i
-        idx = todo.nonzero().squeeze(-1)
-        Li, info = torch.linalg.cholesky_ex(K[idx] + jitter * scale[idx] * eye)
-        ok = info == 0
-        L[idx[ok]] = Li[ok]
-        todo[idx[ok]] = False
-        if not todo.any():
-            return L
-    idx = todo.nonzero().squeeze(-1)
-    evals, evecs = torch.linalg.eigh(K[idx])
-    L[idx] = evecs * evals.clamp_min(0.0).sqrt().unsqueeze(-2)
-    return L
-
-
 def _candidates(design: str, n: int, d: int, gen: torch.Generator,
                 categorical_prob: float = 0.0) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``(n, d)`` candidates of one task and its ``(d,)`` categorical flags (None: none)."""
@@ -313,7 +246,26 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     """
     if batch_size < 1 or n < 1:
         raise ConfigError(f"Need batch_size >= 1 and n >= 1, got {batch_size=}, {n=}")
-    B, D = batch_size, cfg.pad_to
+    # the draws come in a fixed order from ``gen``: each helper below takes its share in turn
+    d, kernel, x, cat = _draw_designs(cfg, batch_size, n, gen)
+    active = torch.arange(cfg.pad_to).unsqueeze(0) < d.unsqueeze(1)
+    lengthscale, outputscale = _draw_scales(cfg, d, active, gen)
+    latent = _input_warp(cfg, x, active, cat, gen)
+    cat_or_none = cat if bool(cat.any()) else None
+    f, exact = _draw_functions(cfg, x if latent is None else latent, active, lengthscale, outputscale, kernel,
+                               cat_or_none, gen)
+    y, noise_std = _observe(cfg, f, outputscale, exact, gen)
+    f, y, warped = _output_warp(cfg, f, y, gen)
+    return TaskBatch(
+        x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
+        outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
+        latent=None if latent is None else latent.float(), cat=cat_or_none,
+    )
+
+
+def _draw_designs(cfg: GPPriorConfig, B: int, n: int, gen: torch.Generator):
+    """Each task's dimension, kernel and candidates (zero-padded to ``cfg.pad_to``, with categorical flags)."""
+    D = cfg.pad_to
     if cfg.d_skew > 0:
         dims = torch.arange(cfg.d_min, cfg.d_max + 1, dtype=torch.float64)
         d = cfg.d_min + torch.multinomial(dims ** -cfg.d_skew, B, replacement=True, generator=gen)
@@ -329,26 +281,41 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         x[b, :, : int(d[b])] = xb
         if cb is not None:
             cat[b, : int(d[b])] = cb
+    return d, kernel, x, cat
+
+
+def _draw_scales(cfg: GPPriorConfig, d: torch.Tensor, active: torch.Tensor, gen: torch.Generator):
+    """Lengthscales ``(B, D)`` (inf on inactive dimensions, x1000 on irrelevant ones) and output scales ``(B,)``."""
+    B, D = active.shape
     base = _log_uniform(*cfg.lengthscale_range, (B, 1), gen) * d.to(torch.float64).sqrt().unsqueeze(1)
     spread = _log_uniform(1.0 / cfg.lengthscale_spread, cfg.lengthscale_spread, (B, D), gen)
-    active = torch.arange(D).unsqueeze(0) < d.unsqueeze(1)
     if cfg.irrelevant_prob > 0:  # each extra option draws nothing when off: old data streams are unchanged
         irrelevant = (torch.rand(B, D, generator=gen) < cfg.irrelevant_prob) & active
         keep = torch.randint(0, D, (B,), generator=gen) % d  # one relevant dimension per task at least
         irrelevant[torch.arange(B), keep] = False
         spread = torch.where(irrelevant, spread * 1000.0, spread)
     lengthscale = torch.where(active, base * spread, torch.full_like(spread, math.inf))
-    outputscale = _log_uniform(*cfg.outputscale_range, (B,), gen)
-    latent = None
-    if cfg.input_warp_prob > 0:
-        warp_dim = (torch.rand(B, 1, D, generator=gen) < cfg.input_warp_prob)
-        ia = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
-        ib = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
-        u = x.clamp(1e-9, 1 - 1e-9)
-        latent = torch.where(warp_dim & (active & ~cat).unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
-    xk = x if latent is None else latent
-    cat_or_none = cat if bool(cat.any()) else None
-    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel, cat_or_none)
+    return lengthscale, _log_uniform(*cfg.outputscale_range, (B,), gen)
+
+
+def _input_warp(cfg: GPPriorConfig, x: torch.Tensor, active: torch.Tensor, cat: torch.Tensor,
+                gen: torch.Generator) -> torch.Tensor | None:
+    """The latent inputs the GP sees (a Kumaraswamy warp of some continuous dimensions), or None."""
+    if cfg.input_warp_prob <= 0:
+        return None
+    B, _, D = x.shape
+    warp_dim = (torch.rand(B, 1, D, generator=gen) < cfg.input_warp_prob)
+    ia = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
+    ib = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
+    u = x.clamp(1e-9, 1 - 1e-9)
+    return torch.where(warp_dim & (active & ~cat).unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
+
+
+def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, kernel, cat, gen: torch.Generator):
+    """``f`` ``(B, N)`` drawn from the GP at ``xk`` (plus a second, shorter kernel's draw on some
+    tasks), and ``exact`` ``(B,)``: the task is a draw from its own stated GP."""
+    B, n, _ = xk.shape
+    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel, cat)
     L = robust_cholesky(K)
     z = torch.randn(B, n, 1, generator=gen, dtype=torch.float64)
     f = (L @ z).squeeze(-1)
@@ -360,9 +327,17 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         rows = two.nonzero().squeeze(1)  # the second draw is computed only where it is used
         if len(rows):
             K2 = kernel_matrix(xk[rows], xk[rows], torch.where(active, lengthscale / 4, 1.0)[rows], scale2[rows],
-                               kernel[rows], None if cat_or_none is None else cat_or_none[rows])
+                               kernel[rows], None if cat is None else cat[rows])
             f = f.index_add(0, rows, (robust_cholesky(K2) @ z2[rows]).squeeze(-1))
         exact &= ~two
+    return f, exact
+
+
+def _observe(cfg: GPPriorConfig, f: torch.Tensor, outputscale: torch.Tensor, exact: torch.Tensor,
+             gen: torch.Generator):
+    """Observed values ``y = f + noise`` (Gaussian, or Student-t on some tasks, which clears their
+    ``exact`` flag in place) and the noise standard deviations ``(B,)``."""
+    B, n = f.shape
     noisy = torch.rand(B, generator=gen) < cfg.noise_prob
     noise_std = torch.where(noisy, _log_uniform(*cfg.noise_range, (B,), gen) * outputscale.sqrt(), 0.0)
     eps = torch.randn(B, n, generator=gen, dtype=torch.float64)
@@ -373,7 +348,12 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         t3 = eps / (chi2 / 3).sqrt() / math.sqrt(3.0)
         eps = torch.where(heavy.unsqueeze(1), t3, eps)
         exact &= ~heavy
-    y = f + noise_std.unsqueeze(1) * eps
+    return f + noise_std.unsqueeze(1) * eps, noise_std
+
+
+def _output_warp(cfg: GPPriorConfig, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
+    """``f`` and ``y`` through a monotone warp on some tasks, and which ``(B,)``."""
+    B = f.shape[0]
     warped = torch.zeros(B, dtype=torch.bool)
     if cfg.warp_prob > 0:  # draws nothing otherwise, so warp-free data streams are unchanged
         warped = torch.rand(B, generator=gen) < cfg.warp_prob
@@ -382,11 +362,7 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
         f_w, y_w = monotone_warp(f, y, a, b)
         f = torch.where(warped.unsqueeze(1), f_w, f)
         y = torch.where(warped.unsqueeze(1), y_w, y)
-    return TaskBatch(
-        x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
-        outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
-        latent=None if latent is None else latent.float(), cat=cat_or_none,
-    )
+    return f, y, warped
 
 
 class GPPrior:
@@ -401,82 +377,3 @@ class GPPrior:
 
     def __call__(self, batch_size: int, n: int, gen: torch.Generator) -> TaskBatch:
         return sample_gp_tasks(self.cfg, batch_size, n, gen)
-
-
-def posterior_predictive(
-    x_hist: torch.Tensor, y_hist: torch.Tensor, valid: torch.Tensor, x: torch.Tensor, lengthscale: torch.Tensor,
-    outputscale: torch.Tensor, kernel: torch.Tensor, noise_std: torch.Tensor, cat: torch.Tensor | None = None,
-) -> tuple[torch.Tensor, torch.Tensor]:
-    """Exact GP predictive mean and variance of the *observed* value at query points, batched.
-
-    Zero prior mean and the task's own kernel, lengthscales, output scale and noise (the
-    prior that generated it). Padding entries of the history (``valid`` False) are removed
-    exactly: their rows and columns become the identity and their values 0.
-
-    Args:
-        x_hist: ``(S, T, D)``; y_hist: ``(S, T)``; valid: ``(S, T)`` bool;
-        x: ``(S, Q, D)`` query points; lengthscale: ``(S, D)`` (inf for inactive dims);
-        outputscale, noise_std: ``(S,)``; kernel: ``(S,)`` index into :data:`KERNELS`;
-        cat: ``(S, D)`` bool categorical dimensions or None (see :func:`kernel_matrix`).
-
-    Returns:
-        ``mean`` and ``var`` ``(S, Q)`` float64 (``var`` includes the noise variance).
-    """
-    ls = torch.where(torch.isinf(lengthscale), torch.ones_like(lengthscale), lengthscale).to(torch.float64)
-    os_ = outputscale.to(torch.float64)
-    nv = noise_std.to(torch.float64).square()
-    m = valid.to(torch.float64)
-    Khh = kernel_matrix(x_hist, x_hist, ls, os_, kernel, cat) * (m.unsqueeze(2) * m.unsqueeze(1))
-    # noise plus a 1e-6 relative jitter (repeated coordinates of grid designs make Khh singular)
-    diag = (nv + 1e-6 * os_).view(-1, 1) * m + (1.0 - m)
-    Khh = Khh + torch.diag_embed(diag)
-    Kqh = kernel_matrix(x, x_hist, ls, os_, kernel, cat) * m.unsqueeze(1)  # (S, Q, T)
-    A = torch.linalg.solve(Khh, Kqh.transpose(1, 2))  # (S, T, Q)
-    y = torch.where(valid, y_hist.to(torch.float64), 0.0)
-    mean = (A * y.unsqueeze(2)).sum(1)
-    var = (os_ + nv).view(-1, 1) - (Kqh.transpose(1, 2) * A).sum(1)
-    return mean, var.clamp_min(1e-12 * os_.view(-1, 1))
-
-
-def _normal_pdf_cdf(u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    return torch.exp(-0.5 * u.square()) / math.sqrt(2 * math.pi), 0.5 * torch.erfc(-u / math.sqrt(2.0))
-
-
-def exact_expected_improvement(mean: torch.Tensor, var: torch.Tensor, incumbent: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """PI and EI of a Gaussian predictive below ``incumbent`` (minimisation).
-
-    Args:
-        mean, var: ``(..., Q)``; incumbent: ``(...)`` best observed value.
-
-    Returns:
-        ``PI = P(y < y*)`` and ``EI = E[max(0, y* - y)]``, each ``(..., Q)`` float64.
-    """
-    sd = var.sqrt()
-    gap = incumbent.to(torch.float64).unsqueeze(-1) - mean
-    u = gap / sd
-    pdf, cdf = _normal_pdf_cdf(u)
-    return cdf, (sd * pdf + gap * cdf).clamp_min(0.0)
-
-
-def exact_probability_of_improvement(
-    x_hist: torch.Tensor, y_hist: torch.Tensor, x: torch.Tensor, lengthscale: torch.Tensor,
-    outputscale: float, kernel: int, noise_std: float = 0.0,
-) -> torch.Tensor:
-    """PI of every point under the GP prior that generated the task (the target ICEE learns).
-
-    ``PI(a | H) = P(y(a) < min_j y_j | H)`` with the exact GP posterior of the observed value
-    (zero mean, known kernel and noise); one task, see :func:`posterior_predictive`.
-
-    Args:
-        x_hist: ``(t, D)`` evaluated points; y_hist: ``(t,)`` their observed values;
-        x: ``(N, D)`` query points; lengthscale: ``(D,)`` (inf for inactive dims);
-        outputscale, kernel (index into :data:`KERNELS`), noise_std: the task's hyperparameters.
-
-    Returns:
-        ``(N,)`` float64 probabilities.
-    """
-    mean, var = posterior_predictive(
-        x_hist.double().unsqueeze(0), y_hist.double().unsqueeze(0), torch.ones(1, len(x_hist), dtype=torch.bool),
-        x.double().unsqueeze(0), lengthscale.view(1, -1), torch.tensor([float(outputscale)]),
-        torch.tensor([int(kernel)]), torch.tensor([float(noise_std)]))
-    return exact_expected_improvement(mean, var, y_hist.double().min().view(1))[0][0]
