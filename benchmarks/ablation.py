@@ -6,7 +6,7 @@ budgets 5..50, greedy, one random first point; :func:`icee_bo.training.validatio
 (irrelevant dimensions, input and output warps, table designs, heavy-tailed noise, kernel
 sums; d = 1..8), with every acquisition the model has.
 
-    python benchmarks/ablation.py runs/ablation/* --out benchmarks/results/ablation.md
+    python benchmarks/ablation.py runs/ablation/* --out benchmarks/results/v2/ablation/abl-d.md
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Batch against sequential proposals with ICEE: regret per round and per evaluation.
 
-Usage: python benchmarks/batch_study.py --out benchmarks/results/batch-gp-prior-d2
+Usage: python benchmarks/batch_study.py --out benchmarks/results/v1/batch-gp-prior-d2
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Re-run committed benchmark runs on the current code and compare trajectories run by run.
 
-    python benchmarks/check_trajectories.py benchmarks/results/gp-prior-d2 --methods gp-ei random icee-greedy --limit 5
+    python benchmarks/check_trajectories.py benchmarks/results/v1/gp-prior-d2 --methods gp-ei random icee-greedy --limit 5
 
 Prints, per method, how many re-runs chose exactly the committed indices. ICEE runs are only
 comparable while the shipped model is the one that made the committed results.

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks import read_records
+from icee_bo.benchmarks.runner import RUN_FILES
 
 SUITES = [("gp-prior-d2", "GP prior d=2, 50 functions", "regret", (10, 25, 50)),
           ("gp-prior-d4", "GP prior d=4, 30 functions", "regret", (10, 25, 50)),
@@ -49,7 +50,7 @@ def main(root: str, icee_methods: tuple[str, ...] = ("icee-greedy",)) -> str:
            "| mean rank ICEE vs GP-EI (last budget) |", "|---|---|---|---|---|---|---|---|---|"]
     for folder, label, metric, budgets in SUITES:
         p = Path(root) / folder
-        if not (p / "runs.jsonl").is_file():
+        if not any((p / name).is_file() for name in RUN_FILES):
             continue
         recs = [r for r in read_records(p) if r.get("status") == "ok"]
         # paired: only the (task, seed) runs that GP-EI, random and every listed ICEE method finished
@@ -77,7 +78,7 @@ def oracle_table(root: str, budgets=(10, 25, 50), icee_methods: tuple[str, ...] 
     out = ["| d | method | " + " | ".join(f"@{b}" for b in budgets) + " |", "|---|---|" + "---|" * len(budgets)]
     for d in (2, 4, 6, 8):
         p = Path(root) / f"gp-prior-d{d}"
-        if not (p / "runs.jsonl").is_file():
+        if not any((p / name).is_file() for name in RUN_FILES):
             continue
         recs = [r for r in read_records(p) if r.get("status") == "ok"]
         rows = {m: [_mean(recs, m, "regret", b)[0] for b in budgets]

@@ -4,7 +4,7 @@ importance weights, and compare the regret of the two learned policies.
 The logging policy is a greedy local search: with probability 0.9 it samples close to the
 incumbent (a Gaussian of width 0.03·sqrt(d)), else uniformly; its probabilities are recorded.
 
-Usage: python benchmarks/logs_bias.py --out benchmarks/results/logs-bias [--steps 1500]
+Usage: python benchmarks/logs_bias.py --out benchmarks/results/v1/logs-bias [--steps 1500]
 """
 
 from __future__ import annotations

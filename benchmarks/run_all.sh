@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# The exact commands that produced benchmarks/results/ (on the 2-core CPU machine, after
+# The exact commands that produced benchmarks/results/v1/ (on the 2-core CPU machine, after
 # installing with: pip install -c constraints.txt -e ".[benchmarks]").
 set -euo pipefail
 cd "$(dirname "$0")/.."
-R=benchmarks/results
+R=benchmarks/results/v1
 M="icee-greedy icee-sample gp-ei random"
 
 # core engine benchmark: GP-prior functions (in distribution), N = 1024, budget 50
@@ -14,7 +14,7 @@ icee-bo bench --suite gp-prior --dims 8 --tasks 20 --budget 50 --methods $M --ou
 # BoTorch test functions on 1024 random candidates, standard dimensions, 5 seeds (pool and first point per seed)
 icee-bo bench --suite synthetic --standard-dims-only --seeds 0 1 2 3 4 --budget 50 --methods $M --out $R/synthetic --jobs 2 --no-progress
 # ... and at all dimensions (d = 4, 8 variants too): the standard-dimension runs were copied in first
-mkdir -p $R/synthetic-all-dims && cp $R/synthetic/runs.jsonl $R/synthetic-all-dims/
+mkdir -p $R/synthetic-all-dims && cp $R/synthetic/runs.jsonl* $R/synthetic-all-dims/
 icee-bo bench --suite synthetic --seeds 0 1 2 3 4 --budget 50 --methods $M --out $R/synthetic-all-dims --jobs 2 --no-progress
 # decision time against N and t, ICEE beside GP-EI, one process, nothing else running
 icee-bo scale --methods icee-greedy gp-ei --out $R/scale.json

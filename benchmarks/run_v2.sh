@@ -22,7 +22,7 @@ icee-bo scale --methods icee-greedy gp-ei --d 8 --ns 1024 --ts 50 --out $V/scale
 # GP prior, N = 1024, budget 50: the default ICEE (greedy, its default acquisition = EI), its PI head, oracles
 for d in 2 4; do
   n=30; [ $d = 2 ] && n=50
-  seed_from $R/gp-prior-d$d $V/gp-prior-d$d
+  seed_from $R/v1/gp-prior-d$d $V/gp-prior-d$d
   icee-bo bench --suite gp-prior --dims $d --tasks $n --budget 50 --out $V/gp-prior-d$d $J \
     --methods icee-greedy icee-greedy-pi gp-ei random $ORACLES || echo "(some runs failed; see runs.jsonl)"
 done
@@ -32,16 +32,16 @@ for v in log power; do
     --methods icee-greedy gp-ei random
 done
 for d in 6 8; do
-  seed_from $R/gp-prior-d$d $V/gp-prior-d$d
+  seed_from $R/v1/gp-prior-d$d $V/gp-prior-d$d
   icee-bo bench --suite gp-prior --dims $d --tasks 30 --budget 50 --out $V/gp-prior-d$d $J \
     --methods icee-greedy icee-greedy-pi gp-ei random $ORACLES || echo "(some runs failed; see runs.jsonl)"
 done
 # BoTorch test functions, all dimensions, 5 seeds
-seed_from $R/synthetic-all-dims $V/synthetic-all-dims
+seed_from $R/v1/synthetic-all-dims $V/synthetic-all-dims
 icee-bo bench --suite synthetic --seeds 0 1 2 3 4 --budget 50 --methods icee-greedy gp-ei random --out $V/synthetic-all-dims $J || echo "(some runs failed; see runs.jsonl)"
 # real tables, budget 100
-seed_from $R/hpobench $V/hpobench
+seed_from $R/v1/hpobench $V/hpobench
 icee-bo bench --suite hpobench --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/hpobench $J || echo "(some runs failed; see runs.jsonl)"
-seed_from $R/fcnet $V/fcnet
+seed_from $R/v1/fcnet $V/fcnet
 icee-bo bench --suite fcnet --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/fcnet $J || echo "(some runs failed; see runs.jsonl)"
 icee-bo bench --suite nasbench201 --seeds 0 1 2 3 4 --budget 100 --methods icee-greedy gp-ei random --out $V/nasbench201 $J || echo "(some runs failed; see runs.jsonl)"

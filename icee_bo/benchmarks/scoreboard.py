@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from icee_bo.benchmarks.runner import model_identity, read_records, run_all
+from icee_bo.benchmarks.runner import RUN_FILES, model_identity, read_records, run_all
 from icee_bo.benchmarks.suites import build_tasks
 from icee_bo.errors import InputError
 
@@ -78,13 +78,14 @@ def icee_method(acquisition: str | None) -> str:
 
 def _seed_baselines(cache: str | None, folder: Path) -> None:
     """Copy the committed baseline (non-ICEE) runs of ``cache`` into a new ``folder``."""
-    if folder.joinpath("runs.jsonl").is_file() or not cache or not Path(cache, "runs.jsonl").is_file():
+    has_runs = lambda d: any(Path(d, n).is_file() for n in RUN_FILES)
+    if has_runs(folder) or not cache or not has_runs(cache):
         return
     folder.mkdir(parents=True, exist_ok=True)
-    with open(Path(cache, "runs.jsonl")) as src, open(folder / "runs.jsonl", "w") as dst:
-        for line in src:
-            if json.loads(line)["method"] in PEERS:
-                dst.write(line)
+    with open(folder / "runs.jsonl", "w") as dst:  # the cache may be runs.jsonl.gz: read_records reads either
+        for r in read_records(cache):
+            if r["method"] in PEERS:
+                dst.write(json.dumps(r) + "\n")
 
 
 def _model_covers(model: str | None, entry: ScoreSuite) -> bool:
