@@ -5,6 +5,8 @@ from __future__ import annotations
 import hashlib
 
 import numpy as np
+
+from icee_bo.core.params import is_int
 from icee_bo.errors import InputError
 
 __all__ = ["as_candidate_array", "as_index_list", "check_exact_integers", "to_unit_cube", "fingerprint", "to_minimized", "is_log_scaled"]
@@ -65,7 +67,7 @@ def check_exact_integers(values, what: str) -> None:
     if A.dtype.kind in "iu":
         big = max(abs(int(A.max())), abs(int(A.min())))
     elif A.dtype.kind == "O":
-        big = max((abs(v) for v in A.flat if isinstance(v, (int, np.integer)) and not isinstance(v, bool)), default=0)
+        big = max((abs(v) for v in A.flat if is_int(v)), default=0)
     else:
         return
     if big > MAX_EXACT_INT:

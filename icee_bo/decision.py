@@ -14,6 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from icee_bo.core.params import is_int
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
@@ -51,8 +52,7 @@ def intra_op_threads(threads: int | None):
         torch.set_num_threads(before)
 
 
-def _is_int(v) -> bool:
-    return isinstance(v, (int, np.integer)) and not isinstance(v, (bool, np.bool_))
+_is_int = is_int  # the package's one "an integer, not a bool" rule (icee_bo.core.params)
 
 
 def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> tuple:

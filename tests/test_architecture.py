@@ -18,14 +18,11 @@ PACKAGE = Path(__file__).resolve().parent.parent / "icee_bo"
 MAX_LINES = 400
 MAX_FUNCTION_LINES = 80
 
-# Files over MAX_LINES that this test tolerates for now. Each is owned elsewhere, to split.
-LONG_FILES_ALLOWED = {
-    "priors/gp.py": "owned elsewhere, to split",  # the GP prior, the exact posterior and PI/EI in one file
-}
-# Functions over MAX_FUNCTION_LINES that this test tolerates for now ("file:qualified name").
-LONG_FUNCTIONS_ALLOWED = {
-    "priors/gp.py:sample_gp_tasks": "owned elsewhere, to split",
-}
+# Files over MAX_LINES and functions over MAX_FUNCTION_LINES ("file:qualified name") that this test
+# tolerates for now, each with its reason ("owned elsewhere, to split"); empty since the splits of
+# training.py, model.py and priors/gp.py.
+LONG_FILES_ALLOWED: dict[str, str] = {}
+LONG_FUNCTIONS_ALLOWED: dict[str, str] = {}
 
 
 def module_name(path: Path) -> str:

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from icee_bo.core import registry
 from icee_bo.errors import InputError
 
 __all__ = ["summarize", "summary_markdown", "plot_regret", "BUDGETS"]
@@ -80,12 +81,8 @@ def summary_markdown(summary: dict, title: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
-# one colour per method in every plot
-METHOD_COLORS = {
-    "icee-greedy": "C0", "icee-sample": "C9", "icee-greedy-pi": "C0", "icee-greedy-ei": "C6", "icee-sample-pi": "C9",
-    "icee-sample-ei": "C8", "gp-ei": "C1", "gp-pi": "C5", "gp-ucb": "C4", "gp-ts": "C7", "random": "0.45",
-    "oracle-pi": "C2", "oracle-ei": "C3", "oracle-ucb": "C8", "oracle-ts": "C5",
-}
+# one colour per method in every plot (the registry's; methods without one are coloured by order)
+METHOD_COLORS = {name: m.color for name, m in registry.METHODS.items() if m.color is not None}
 FLOOR = 1e-6  # regret is drawn on a log scale; values below this are drawn at it
 
 

@@ -24,17 +24,16 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks.suites import make_task
+from icee_bo.core import registry
 from icee_bo.errors import InputError
 
 __all__ = ["METHODS", "make_method", "initial_indices", "regret_curves", "run_one", "run_all", "read_records", "run_key"]
 
-METHODS = ("icee-greedy", "icee-sample", "icee-greedy-pi", "icee-greedy-ei", "icee-sample-pi", "icee-sample-ei",
-           "icee-greedy-fast", "icee-greedy-exact",
-           "gp-ei", "gp-pi", "gp-ucb", "gp-ts", "tpe", "random", "oracle-pi", "oracle-ei", "oracle-ucb", "oracle-ts")
+METHODS = tuple(registry.METHODS)  # the benchmark methods: names of the one registry's table
 
 
 def make_method(name: str, model: str | None = None, task=None):
-    """A proposer by name.
+    """A proposer by name (:data:`icee_bo.core.registry.METHODS`).
 
     ``icee-<mode>`` uses the model's default acquisition and candidate path, ``icee-<mode>-<pi|ei>``
     a given acquisition, ``icee-greedy-fast`` the cascade (``shortlist="auto"``) and
@@ -46,29 +45,7 @@ def make_method(name: str, model: str | None = None, task=None):
     Raises:
         InputError: unknown name (the message lists :data:`METHODS`), or an oracle without a GP task.
     """
-    if name not in METHODS:
-        raise InputError(f"Unknown method {name!r}; valid methods are {list(METHODS)}")
-    if name.startswith("icee-"):
-        from icee_bo.optimizer import Optimizer
-
-        parts = name.split("-")
-        path = {"fast": {"shortlist": "auto"}, "exact": {"shortlist": None}}.get(parts[-1], {})
-        acq = parts[2] if len(parts) > 2 and parts[2] in ("pi", "ei") else None
-        return Optimizer(model=model, mode=parts[1], acquisition=acq, **path)
-    if name.startswith("oracle-"):
-        from icee_bo.baselines.oracle import OracleGP
-
-        if task is None or task.hyper is None:
-            raise InputError(f"{name} needs a gp-prior task (the true hyperparameters are known only there)")
-        return OracleGP(task.hyper, rule=name.split("-", 1)[1])
-    if name == "tpe":
-        from icee_bo.baselines.tpe import TPE
-
-        return TPE()
-    from icee_bo import baselines
-
-    return {"gp-ei": baselines.GPEI, "gp-pi": baselines.GPPI, "gp-ucb": baselines.GPUCB,
-            "gp-ts": baselines.GPThompson, "random": baselines.RandomSearch}[name]()
+    return registry.make_method(name, model=model, hyper=None if task is None else task.hyper)
 
 
 def initial_indices(task_name: str, n: int, seed: int, n_init: int = 1) -> list[int]:

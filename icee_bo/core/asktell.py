@@ -25,6 +25,7 @@ from icee_bo.errors import DecisionError, InputError
 
 __all__ = ["AskTell", "Proposal", "SEED_DEFAULT"]
 
+_UNPREPARED = object()  # no state yet (None is a state: RandomSearch's)
 SEED_DEFAULT = 0  # the one default seed of campaigns and minimize: a run is reproducible unless told otherwise
 
 
@@ -64,7 +65,7 @@ class AskTell:
         self.optimizer = proposer
         self.rng = np.random.default_rng(self.seed)
         self.log = TrialLog(self.encoder.n)
-        self._state = None  # the proposer's state for this candidate set, made at the first proposal
+        self._state = _UNPREPARED  # the proposer's state for this candidate set, made at the first proposal
 
     @property
     def n(self) -> int:
@@ -169,7 +170,7 @@ class AskTell:
         return chosen, proposed
 
     def _propose(self, idx, y, excluded, chosen: list[int], q: int) -> list[int]:
-        if self._state is None:
+        if self._state is _UNPREPARED:
             U, cat = self.encoder.unit, self.encoder.cat
             self._state = self.optimizer.prepare(U, cat) if cat.any() else self.optimizer.prepare(U)
         # pending: asked and not told (and this batch's picks so far); failed points are

@@ -26,11 +26,12 @@ import jsonschema
 import numpy as np
 from filelock import FileLock, Timeout
 
+from icee_bo.core.params import json_scalar
 from icee_bo.core.trials import STORED_STATES
 from icee_bo.errors import CampaignFileError, InputError
 
 __all__ = ["CAMPAIGN_SCHEMA", "FILE_FORMAT", "FILE_VERSION", "SPEC_KEYS", "read_campaign_file", "write_campaign_file",
-           "spec_digest", "spec_difference", "json_scalar", "check_round_trip", "check_encoding", "decode_candidates"]
+           "spec_digest", "spec_difference", "check_round_trip", "check_encoding", "decode_candidates"]
 
 FILE_FORMAT = "icee-bo-campaign"
 FILE_VERSION = 3  # 3: the column spec (names, kinds, dtypes, levels, flags, index labels) is hashed
@@ -87,11 +88,6 @@ def spec_digest(spec: dict) -> str:
     """SHA-256 of the whole column spec: names, kinds, dtypes, log and categorical flags, levels
     and their order, the encoding (codes or one-hot) and the index labels."""
     return hashlib.sha256(_canonical({k: spec.get(k) for k in SPEC_KEYS}).encode()).hexdigest()
-
-
-def json_scalar(v) -> bool:
-    """Whether ``v`` comes back from JSON as itself (so as a label, a name or a level)."""
-    return v is None or isinstance(v, (str, bool, int)) or (isinstance(v, float) and math.isfinite(v))
 
 
 def check_round_trip(spec: dict, frame) -> None:

@@ -13,7 +13,7 @@ import numpy as np
 
 from icee_bo.errors import InputError
 
-__all__ = ["is_int", "is_real", "check_int", "check_real", "check_bool"]
+__all__ = ["is_int", "is_real", "json_scalar", "check_int", "check_real", "check_bool"]
 
 
 def is_int(v) -> bool:
@@ -24,6 +24,11 @@ def is_int(v) -> bool:
 def is_real(v) -> bool:
     """A real number (int or float, Python or numpy), not a bool or a string."""
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
+
+
+def json_scalar(v) -> bool:
+    """Whether ``v`` comes back from JSON as itself (so as a label, a name, a level or a setting)."""
+    return v is None or isinstance(v, (str, bool, int)) or (isinstance(v, float) and math.isfinite(v))
 
 
 def _range(lo, hi) -> str:

@@ -18,7 +18,7 @@ import importlib
 import inspect
 from dataclasses import dataclass, field
 
-from icee_bo.core.campaign_file import json_scalar
+from icee_bo.core.params import json_scalar
 from icee_bo.errors import InputError
 
 __all__ = ["PROPOSERS", "METHODS", "Method", "proposer_class", "settings_of", "proposer_from_settings",
