@@ -33,6 +33,7 @@ from icee_bo.errors import CheckpointError
 from icee_bo.model import ICEEModel, ModelConfig
 
 __all__ = ["FORMAT_VERSION", "CheckpointError", "save_model", "load_model", "read_config", "default_model_path",
+           "shipped_models", "shipped_model_path", "model_folder",
            "model_digest", "config_digest", "checkpoint_file", "seal_config"]
 
 FORMAT_VERSION = 2  # 2: config.json carries the weights' SHA-256 (and, since later, its own as config_sha256)
@@ -44,9 +45,41 @@ CONFIG = "config.json"
 STAGED = ".staged"  # a complete new checkpoint whose files are being moved into place
 
 
+SHIPPED = Path(__file__).parent / "shipped"  # the pretrained models installed with the package, by name
+GENERAL_MODEL = "v3"  # the shipped model that covers every input (d <= 16, categorical columns)
+
+
+def shipped_models() -> list[str]:
+    """Names of the models installed with the package (``icee_bo/shipped/<name>``)."""
+    return sorted(p.name for p in SHIPPED.iterdir() if (p / CONFIG).is_file())
+
+
+def shipped_model_path(name: str = GENERAL_MODEL) -> Path:
+    """Folder of the shipped model ``name``.
+
+    Raises:
+        CheckpointError: no shipped model has that name (the message lists them).
+    """
+    if name not in shipped_models():
+        raise CheckpointError(f"no shipped model named {name!r}; shipped models are {shipped_models()}")
+    return SHIPPED / name
+
+
 def default_model_path() -> Path:
-    """Folder of the pretrained model shipped inside the package."""
-    return Path(__file__).parent / "default_model"
+    """Folder of the general shipped model (``load_model()`` with no folder); ``Optimizer()`` routes
+    between the shipped models by problem (:mod:`icee_bo.routing`)."""
+    return shipped_model_path()
+
+
+def model_folder(spec: str | os.PathLike | None) -> Path:
+    """The checkpoint folder of ``spec``: an existing folder, else a shipped model's name (so
+    ``"v2"`` works from any working directory), None for the general shipped model."""
+    if spec is None:
+        return default_model_path()
+    path = Path(spec)
+    if not path.is_dir() and str(spec) in shipped_models():
+        return SHIPPED / str(spec)
+    return path
 
 
 def checkpoint_file(folder: str | os.PathLike, name: str) -> Path:
@@ -178,10 +211,12 @@ def _model_config(data: Any, where: Path) -> ModelConfig:
 
 
 def read_config(folder: str | os.PathLike) -> dict[str, Any]:
-    """Read and validate a checkpoint's ``config.json``."""
+    """Read and validate a checkpoint's ``config.json`` (``folder`` as in :func:`model_folder`)."""
+    folder = model_folder(folder)
     path = checkpoint_file(folder, CONFIG)
     if not path.is_file():
-        raise CheckpointError(f"No {CONFIG} in {str(folder)!r}: not an icee-bo checkpoint folder")
+        raise CheckpointError(f"No {CONFIG} in {str(folder)!r}: not an icee-bo checkpoint folder, nor the name "
+                              f"of a shipped model ({shipped_models()})")
     try:
         cfg = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
@@ -215,7 +250,7 @@ def load_model(folder: str | os.PathLike | None = None, device: str | torch.devi
         >>> load_model().cfg.d_max
         16
     """
-    folder = Path(folder) if folder is not None else default_model_path()
+    folder = model_folder(folder)
     cfg = read_config(folder)
     if "model" not in cfg:
         raise CheckpointError(f"{folder / CONFIG} has no 'model' entry")

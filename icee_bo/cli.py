@@ -181,6 +181,14 @@ def _scale(args: argparse.Namespace) -> int:
         measure(n, args.t)
     for t in args.ts:
         measure(args.n, t)
+    optuna_rows = []
+    if args.optuna:
+        from icee_bo.benchmarks.scale import OPTUNA_SAMPLERS, optuna_ask_time
+
+        for smp in OPTUNA_SAMPLERS:  # Optuna's own ask, with --t completed trials, in this same run
+            s = optuna_ask_time(smp, args.t, d=args.d, repeats=args.repeats)
+            optuna_rows.append({"sampler": smp, "t": args.t, "d": args.d, "seconds": s})
+            print(f"optuna {smp:<5} ask with t={args.t} completed trials: {s * 1e3:.2f} ms", flush=True)
     campaigns = []
     if args.campaign_n:
         from icee_bo.benchmarks.scale import campaign_decision_time
@@ -195,7 +203,7 @@ def _scale(args: argparse.Namespace) -> int:
     import torch
 
     result = {"d": args.d, "threads": args.threads, "torch_threads": torch.get_num_threads(), "rows": rows,
-              "campaigns": campaigns, "exponents": {}, "ratios": {}}
+              "campaigns": campaigns, "optuna_ask": optuna_rows, "exponents": {}, "ratios": {}}
     for name in methods:
         byn = [(r["n"], r["seconds"]) for r in rows if r["method"] == name and r["t"] == args.t]
         byt = [(r["t"], r["seconds"]) for r in rows if r["method"] == name and r["n"] == args.n]
@@ -292,6 +300,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--model", default=None)
     sc.add_argument("--threads", default="auto", help="ICEE intra-op threads per decision: auto or a number")
     sc.add_argument("--out", default=None, help="write the measurements as JSON here")
+    sc.add_argument("--optuna", action="store_true",
+                    help="also time Optuna's TPESampler and ICEESampler asks with --t completed trials (needs optuna)")
     sc.set_defaults(func=_scale)
 
     d = sub.add_parser("demo", help="ICEE against GP-EI and random search on one 2-D problem", formatter_class=fmt)

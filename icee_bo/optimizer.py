@@ -12,13 +12,14 @@ import os
 import numpy as np
 import torch
 
-from icee_bo.checkpoints import load_model
+from icee_bo.checkpoints import load_model, shipped_model_path
 from icee_bo.core.minimize import MinimizeMixin, OptimizationResult, run_minimize
 from icee_bo.core.proposer import Proposer
 from icee_bo.core.proposer import pending_of as _pending
 from icee_bo.decision import MODES, CandidateScorer, check_scoring_settings, choose, fantasy_history
 from icee_bo.errors import CallbackError, EvaluationError, InputError, OptimizationInterrupted
 from icee_bo.model import ICEEModel
+from icee_bo.routing import ROUTES, route_for, routed_digest
 
 __all__ = ["Proposer", "OptimizationResult", "EvaluationError", "CallbackError", "OptimizationInterrupted",
            "run_minimize", "Optimizer", "MinimizeMixin", "BATCH_SCHEMES"]
@@ -50,12 +51,14 @@ class Optimizer(MinimizeMixin):
     whoever runs the campaign, so one optimiser serves any number of campaigns.
 
     Args:
-        model: an :class:`ICEEModel`, a checkpoint folder, or None for the shipped default.
+        model: an :class:`ICEEModel`, a checkpoint folder, the name of a shipped model (``"v2"``,
+            ``"v3"``), or None for the shipped default, which routes each candidate set to a shipped
+            model by its width and categorical columns (:mod:`icee_bo.routing`).
         mode: ``"greedy"`` (argmax of the scores, the default) or ``"sample"`` (draw
             ``a ∝ exp(score)``: for ``acquisition="pi"`` this is the paper's ``p(a | c=1, H) ∝ PI``).
         acquisition: what the scores rank by: ``"pi"`` (the ICEE policy, ``log p(a | c=1, H)``)
             or ``"ei"`` (the model's expected-improvement head, where it has one). Default: the
-            model's own recommended rule (``model.cfg.acquisition``).
+            route's rule for the shipped default, else the model's own (``model.cfg.acquisition``).
         batch: how ``q > 1`` points are proposed: ``"sample"`` (the default: draw q points
             from the scores' distribution without replacement, in either mode) or ``"fantasy"``
             (choose one point at a time in ``mode``, conditioning on each chosen or pending point
@@ -68,13 +71,14 @@ class Optimizer(MinimizeMixin):
             (leave torch's setting alone).
         shortlist: the cascade (:class:`~icee_bo.decision.CandidateScorer`): None scores every
             candidate with the full model; an integer K scores all with the model's first stage
-            and the best K with the full model (models with a first-stage scorer only).
+            and the best K with the full model (models with a first-stage scorer only; the shipped
+            default then routes every set to a model that has one).
 
     Example:
         >>> from icee_bo import Optimizer
         >>> opt = Optimizer(mode="greedy")
-        >>> opt.d_max
-        16
+        >>> opt.d_max, [r.model for r in opt.routes]
+        (16, ['v2', 'v3'])
     """
 
     def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,
@@ -88,24 +92,63 @@ class Optimizer(MinimizeMixin):
             raise InputError(f"model must be an ICEEModel, a checkpoint folder (str or path) or None for the shipped "
                              f"model, got {type(model).__name__} {model!r}"[:300])
         _check_device(device)
-        # where the weights came from (None for a model object): saved in campaign files
+        # where the weights came from (None for a model object or the routed default): saved in campaign files
         self.model_path = None if isinstance(model, ICEEModel) else str(model) if model is not None else None
-        self.model = model if isinstance(model, ICEEModel) else load_model(model, device=device)
-        self.model = self.model.to(device).eval()
-        acquisition = self.model.cfg.acquisition if acquisition is None else acquisition
-        self.chunk, self.acquisition, self.threads, self.shortlist = check_scoring_settings(
-            self.model.cfg, chunk, acquisition, threads, shortlist)
+        self.routes = ROUTES if model is None else None
+        if model is None:
+            models = [load_model(shipped_model_path(r.model), device=device) for r in ROUTES]
+        else:
+            models = [model if isinstance(model, ICEEModel) else load_model(model, device=device)]
+        self.models = tuple(m.to(device).eval() for m in models)
+        self.device = str(next(self.models[0].parameters()).device)
+        self.acquisition = acquisition if model is None else \
+            (self.models[0].cfg.acquisition if acquisition is None else acquisition)
+        for i, m in enumerate(self.models):  # every route's model takes these settings
+            cascade_ok = shortlist is None or m.cfg.screen or self.routes is None
+            self.chunk, _, self.threads, self.shortlist = check_scoring_settings(
+                m.cfg, chunk, self._acquisition(i), threads, shortlist if cascade_ok else None)
+        self.shortlist = shortlist if shortlist in (None, "auto") else self.shortlist
         self.mode, self.batch = mode, batch
-        self.d_max = self.model.cfg.d_max
+        self.d_max = max(m.cfg.d_max for m in self.models)
+
+    @property
+    def model(self) -> ICEEModel:
+        """The model that decides (an optimiser built on one model; the shipped default has one per route)."""
+        if len(self.models) != 1:
+            raise AttributeError("the shipped default Optimizer() routes between several models: see .models and "
+                                 ".routes, or pick one with Optimizer(model='v2') or model='v3'")
+        return self.models[0]
 
     @property
     def categorical(self) -> bool:
         """Whether the model reads categorical flags (then campaigns encode categories as flagged codes)."""
-        return self.model.cfg.categorical
+        return any(m.cfg.categorical for m in self.models)
 
     @property
     def name(self) -> str:
-        return f"icee-{self.mode}" + ("" if self.acquisition == "pi" else f"-{self.acquisition}")
+        acq = self.acquisition or "routed"
+        return f"icee-{self.mode}" + ("" if acq == "pi" else f"-{acq}")
+
+    def digest(self) -> str:
+        """The SHA-256 of the weights that decide (of every route's, in order, for the shipped default)."""
+        from icee_bo.checkpoints import model_digest
+
+        if len(self.models) == 1:
+            return model_digest(self.models[0])
+        return routed_digest(model_digest(m) for m in self.models)
+
+    def _acquisition(self, i: int) -> str:
+        if self.acquisition is not None:
+            return self.acquisition
+        return self.routes[i].acquisition if self.routes is not None else self.models[i].cfg.acquisition
+
+    def route(self, d: int, cat=None) -> int:
+        """Which of :attr:`models` decides a set of width ``d`` with categorical flags ``cat``."""
+        if self.routes is None:
+            return 0
+        categorical = cat is not None and bool(np.asarray(cat, dtype=bool).any())
+        return route_for(d, categorical, self.shortlist is not None, tuple(m.cfg.screen for m in self.models),
+                         self.routes)
 
     @classmethod
     def from_checkpoint(cls, folder: str, **kwargs) -> "Optimizer":
@@ -114,11 +157,15 @@ class Optimizer(MinimizeMixin):
 
     def prepare(self, X: np.ndarray, cat=None) -> CandidateScorer:
         """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube, ``cat`` ``(d,)`` bool flags of
-        categorical columns (None: none). Returns the campaign's state."""
-        p = next(self.model.parameters())
-        return CandidateScorer(self.model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0),
-                               chunk=self.chunk, acquisition=self.acquisition, threads=self.threads,
-                               cat=None if cat is None else torch.as_tensor(np.asarray(cat, dtype=bool)),
+        categorical columns (None: none). Returns the campaign's state (it holds the routed model)."""
+        i = self.route(np.shape(X)[1], cat)
+        model = self.models[i]
+        p = next(model.parameters())
+        flags = None
+        if cat is not None and model.cfg.categorical:
+            flags = torch.as_tensor(np.asarray(cat, dtype=bool))
+        return CandidateScorer(model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0),
+                               chunk=self.chunk, acquisition=self._acquisition(i), threads=self.threads, cat=flags,
                                shortlist=self.shortlist)
 
     def log_scores(self, state: CandidateScorer, index: np.ndarray, y: np.ndarray) -> torch.Tensor:

@@ -1,23 +1,39 @@
 import json
 
 import numpy as np
+import pytest
 
 from icee_bo import Optimizer
 from icee_bo.baselines import RandomSearch
 from icee_bo.benchmarks import build_tasks, initial_indices, make_task, regret_curves
-from icee_bo.checkpoints import FORMAT_VERSION, default_model_path
+from icee_bo.checkpoints import FORMAT_VERSION, load_model, shipped_model_path, shipped_models
+from icee_bo.routing import ROUTES
 
 
-def test_shipped_model_is_small_and_versioned():
-    folder = default_model_path()
-    assert (folder / "model.safetensors").stat().st_size < 20 * 2**20
-    assert json.loads((folder / "config.json").read_text())["format_version"] == FORMAT_VERSION
+def test_shipped_models_are_small_and_versioned():
+    assert {r.model for r in ROUTES} <= set(shipped_models())
+    for name in shipped_models():
+        folder = shipped_model_path(name)
+        assert (folder / "model.safetensors").stat().st_size < 20 * 2**20
+        assert json.loads((folder / "config.json").read_text())["format_version"] == FORMAT_VERSION
 
 
-import pytest
+def test_the_default_routes_by_width_and_categorical_columns():
+    opt = Optimizer()
+    X = np.random.default_rng(0).random((64, 3))
+    assert opt.prepare(X).model is opt.models[0] and opt.routes[0].model == "v2"
+    assert opt.prepare(X, np.array([False, True, False])).model is opt.models[1]  # a categorical column: v3
+    assert opt.prepare(np.random.default_rng(0).random((64, 12))).model is opt.models[1]  # d > 8: v3
+    assert Optimizer(shortlist="auto").prepare(X).model.cfg.screen  # the cascade needs a first stage
+    with pytest.raises(AttributeError, match="routes"):
+        opt.model
+    assert Optimizer(model="v2").model.cfg.d_max == 8  # a shipped model by name, from any folder
 
 
-@pytest.mark.parametrize("acquisition", Optimizer().model.cfg.acquisitions)
+
+
+
+@pytest.mark.parametrize("acquisition", ["pi", "ei"])
 def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
     budget = 30
     icee, rand = [], []
@@ -34,17 +50,18 @@ def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
     assert np.mean(icee) < 0.5 * np.mean(rand), (np.mean(icee), np.mean(rand))
 
 
-def test_shipped_model_decisions_are_invariant_to_increasing_transforms():
-    # rank-only value features: log, power and exponential views of the objective are one problem
+def test_v3_decisions_are_invariant_to_increasing_transforms():
+    # v3's rank-only value features: log, power and exponential views of the objective are one problem
+    # (v2, the default's route for continuous sets with d <= 8, reads z-scores too and is not invariant)
     task = make_task(build_tasks("gp-prior", dims=(3,), n=512, count=1)[0])
     v = task.values - task.values.min() + 1e-3
     init = initial_indices(task.name, len(task.X), 0)
-    runs = [Optimizer().minimize(lambda i: float(g(v[i])), task.X, budget=25, seed=0, initial_indices=init,
+    runs = [Optimizer(model="v3").minimize(lambda i: float(g(v[i])), task.X, budget=25, seed=0, initial_indices=init,
                                  by_index=True).indices
             for g in (lambda u: u, np.log, lambda u: u ** 4, lambda u: np.exp(5 * u))]
     assert all(np.array_equal(r, runs[0]) for r in runs[1:])
 
 
-def test_shipped_model_reads_16_dimensions_and_categorical_flags():
-    cfg = Optimizer().model.cfg
+def test_v3_reads_16_dimensions_and_categorical_flags():
+    cfg = load_model("v3").cfg
     assert cfg.d_max >= 16 and cfg.categorical and cfg.screen

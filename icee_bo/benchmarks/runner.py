@@ -84,10 +84,12 @@ def run_key(spec: dict, method: str, seed: int, budget: int, model_id: str | Non
 
 
 def model_identity(model: str | None) -> str:
-    """The SHA-256 of an ICEE checkpoint's weights (``config.json``'s ``weights_sha256``)."""
-    from icee_bo.checkpoints import default_model_path, read_config
+    """The SHA-256 of an ICEE checkpoint's weights (``config.json``'s ``weights_sha256``), or of the
+    shipped default's routes (``model=None``; :func:`icee_bo.routing.default_identity`)."""
+    from icee_bo.checkpoints import read_config
+    from icee_bo.routing import default_identity
 
-    return read_config(model or default_model_path())["weights_sha256"]
+    return default_identity() if model is None else read_config(model)["weights_sha256"]
 
 
 def run_one(spec: dict, method: str, seed: int, budget: int, model: str | None = None, n_init: int = 1,

@@ -6,7 +6,10 @@ import time
 
 import numpy as np
 
-__all__ = ["time_decisions", "decision_breakdown", "growth_exponent", "campaign_decision_time"]
+__all__ = ["time_decisions", "decision_breakdown", "growth_exponent", "campaign_decision_time", "optuna_ask_time",
+           "OPTUNA_SAMPLERS"]
+
+OPTUNA_SAMPLERS = ("tpe", "icee")  # Optuna's default sampler, and ICEE through Optuna
 
 
 def time_decisions(method, n: int, t: int, d: int = 2, repeats: int = 5, seed: int = 0) -> float:
@@ -78,3 +81,34 @@ def campaign_decision_time(method, n: int, steps: int = 100, d: int = 2, seed: i
 def growth_exponent(xs, ys) -> float:
     """Slope of log(time) against log(size): time ~ size^slope."""
     return float(np.polyfit(np.log(np.asarray(xs, float)), np.log(np.asarray(ys, float)), 1)[0])
+
+
+def optuna_ask_time(sampler: str, t: int, d: int = 2, repeats: int = 5, seed: int = 0) -> float:
+    """Median seconds of one Optuna ``ask`` plus its ``d`` ``suggest_float`` calls (where the sampler
+    decides), in a study with ``t`` completed trials over ``[0, 1]^d``; ``sampler`` is ``"tpe"``
+    (``TPESampler``, defaults) or ``"icee"`` (:class:`~icee_bo.integrations.optuna.ICEESampler`,
+    defaults). Each timed trial is then failed, so every ask sees the same ``t`` completed trials."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    if sampler == "tpe":
+        smp = optuna.samplers.TPESampler(seed=seed)
+    else:
+        from icee_bo.integrations.optuna import ICEESampler
+
+        smp = ICEESampler(seed=seed)
+    study = optuna.create_study(sampler=smp)
+    rng = np.random.default_rng(seed)
+    dists = {f"x{j}": optuna.distributions.FloatDistribution(0.0, 1.0) for j in range(d)}
+    X = rng.random((t, d))
+    study.add_trials([optuna.trial.create_trial(params={f"x{j}": float(x[j]) for j in range(d)}, distributions=dists,
+                                                value=float(np.sin(6 * x).sum())) for x in X])
+    times = []
+    for _ in range(repeats + 1):
+        t0 = time.perf_counter()
+        trial = study.ask()
+        for j in range(d):
+            trial.suggest_float(f"x{j}", 0.0, 1.0)
+        times.append(time.perf_counter() - t0)
+        study.tell(trial, state=optuna.trial.TrialState.FAIL)
+    return float(np.median(times[1:]))

@@ -91,11 +91,9 @@ def _constructor_params(cls) -> list[str]:
 
 def _icee_settings(opt, params: dict) -> dict:
     """An ICEE optimiser's model as its folder and SHA-256, and its device."""
-    from icee_bo.checkpoints import model_digest  # torch and the weights: only when an ICEE model is saved
-
-    params["model"] = opt.model_path  # None: the shipped model (or a model object, caught by the digest)
-    params["device"] = str(next(opt.model.parameters()).device)
-    return {"model_sha256": model_digest(opt.model)}
+    params["model"] = opt.model_path  # None: the shipped default (or a model object, caught by the digest)
+    params["device"] = opt.device
+    return {"model_sha256": opt.digest()}
 
 
 def settings_of(proposer) -> dict:
@@ -136,9 +134,7 @@ def proposer_from_settings(settings: dict):
     params = settings["params"] if "params" in settings else _legacy_params(settings)
     opt = proposer_class(cls)(**params)
     if cls == "Optimizer":
-        from icee_bo.checkpoints import model_digest  # as in _icee_settings
-
-        if model_digest(opt.model) != settings.get("model_sha256"):
+        if opt.digest() != settings.get("model_sha256"):
             raise InputError(f"settings.model_sha256 does not match the model at {params.get('model')!r} "
                              "(it was replaced)")
     return opt
