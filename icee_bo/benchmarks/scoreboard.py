@@ -178,7 +178,7 @@ def scoreboard_table(root: str | Path, model: str | None, acquisition: str | Non
             geo = math.exp(float(np.mean([math.log(r) for _, _, r in ratios[p]])))
             worst = max(ratios[p], key=lambda t: t[2])
             summary[p] = {"geomean": geo, "worst": worst, "cells": len(ratios[p]),
-                          "above_1": sum(r > 1 for _, _, r in ratios[p])}
+                          "above_1": sum(r > 1 for _, _, r in ratios[p]), "ratios": ratios[p]}
     lines.append("")
     for p, s in summary.items():
         lines.append(f"- vs {p}: geometric mean {s['geomean']:.2f} over {s['cells']} suite-budget cells; worst "
