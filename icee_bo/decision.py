@@ -114,7 +114,7 @@ class CandidateScorer:
                  acquisition: str = "pi", threads: int | str | None = None, cat: torch.Tensor | None = None,
                  shortlist: int | None = None):
         chunk, acquisition, threads, shortlist = check_scoring_settings(model.cfg, chunk, acquisition, threads, shortlist)
-        self.model = model.eval()
+        self.model = model.eval() if model.training else model  # eval() walks every module: only when needed
         self.acquisition = acquisition
         p = next(model.parameters())
         B, N, width = x.shape
