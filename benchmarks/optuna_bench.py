@@ -152,7 +152,12 @@ def run_study(problem, sampler_name: str, seed: int, budget: int) -> dict:
         study.tell(trial, value)
         per_trial.append(sum(times[n0:]))  # seconds inside the sampler for this trial
     values = np.array([t.value for t in study.trials])
-    return {"problem": problem.name, "sampler": sampler_name, "seed": seed, "budget": budget,
+    extra = {}
+    if sampler_name == "icee":  # which weights decided: the shipped default's routes
+        from icee_bo.routing import ROUTES, default_identity
+
+        extra = {"model": default_identity(), "routes": [f"{r.model}-{r.acquisition}" for r in ROUTES]}
+    return {**extra, "problem": problem.name, "sampler": sampler_name, "seed": seed, "budget": budget,
             "values": values.tolist(), "regret": problem.regret(values).tolist(), "sampler_s": per_trial,
             "wall_s": time.perf_counter() - t_total}
 
