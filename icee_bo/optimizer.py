@@ -19,7 +19,7 @@ from icee_bo.core.proposer import pending_of as _pending
 from icee_bo.decision import MODES, CandidateScorer, check_scoring_settings, choose, fantasy_history
 from icee_bo.errors import CallbackError, EvaluationError, InputError, OptimizationInterrupted
 from icee_bo.model import ICEEModel
-from icee_bo.routing import ROUTES, route_for, routed_digest
+from icee_bo.routing import ROUTES, kind_of, route_for, routed_digest
 
 __all__ = ["Proposer", "OptimizationResult", "EvaluationError", "CallbackError", "OptimizationInterrupted",
            "run_minimize", "Optimizer", "MinimizeMixin", "BATCH_SCHEMES"]
@@ -142,12 +142,11 @@ class Optimizer(MinimizeMixin):
             return self.acquisition
         return self.routes[i].acquisition if self.routes is not None else self.models[i].cfg.acquisition
 
-    def route(self, d: int, cat=None) -> int:
-        """Which of :attr:`models` decides a set of width ``d`` with categorical flags ``cat``."""
+    def route(self, X: np.ndarray, cat=None) -> int:
+        """Which of :attr:`models` decides the unit-cube candidates ``X`` with categorical flags ``cat``."""
         if self.routes is None:
             return 0
-        categorical = cat is not None and bool(np.asarray(cat, dtype=bool).any())
-        return route_for(d, categorical, self.shortlist is not None, tuple(m.cfg.screen for m in self.models),
+        return route_for(kind_of(X, cat), self.shortlist is not None, tuple(m.cfg.screen for m in self.models),
                          self.routes)
 
     @classmethod
@@ -158,7 +157,7 @@ class Optimizer(MinimizeMixin):
     def prepare(self, X: np.ndarray, cat=None) -> CandidateScorer:
         """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube, ``cat`` ``(d,)`` bool flags of
         categorical columns (None: none). Returns the campaign's state (it holds the routed model)."""
-        i = self.route(np.shape(X)[1], cat)
+        i = self.route(X, cat)
         model = self.models[i]
         p = next(model.parameters())
         flags = None

@@ -1,14 +1,23 @@
 """Which shipped model decides a candidate set when ``Optimizer()`` is given no model.
 
-The shipped models differ in what they can read and in where they decide well
-(``benchmarks/results/scoreboard/``, the scoreboard of issue 18):
+The shipped models differ in what they can read and in where they decide well:
 
-* ``v2``: d <= 8, no categorical inputs, trained on the GP prior alone (plain, Sobol and grid
-  designs); the better of the two on the scoreboard's continuous and ordinal suites.
-* ``v3``: d <= 16 with categorical flags, trained on a prior mixing GP tasks with HPO-like tables.
+* ``v2``: d <= 8, no categorical inputs, trained on the GP prior alone (uniform, Sobol and grid
+  designs), z-score and rank value features;
+* ``v3``: d <= 16 with categorical flags, trained on a prior mixing GP tasks with HPO-like tables,
+  rank-only value features (decisions invariant to every increasing transform of y).
 
-A route is the first entry of :data:`ROUTES` that serves the candidate set (its width and whether
-it has categorical columns). The routes are data, chosen on the scoreboard, not on one validation set.
+Chosen on the scoreboard (``benchmarks/results/scoreboard/``, issue 18) together with the held-out
+table of issue 18, not on one validation set: on continuous sets of 3 to 8 dimensions v2's PI
+policy (the paper's) beat every other shipped configuration on the classic test functions (full
+scoreboard, 75 runs at 3-8-D: 0.59 / 1.82 / 1.03 of GP-EI's regret in 3-6-D and 0.35 / 0.37 / 1.03
+in 8-D at 10 / 25 / 50, against v3-EI's 1.28 / 2.48 / 3.12 and 1.21 / 2.12 / 4.88; the held-out
+3-8-D functions read the same way), at a small cost on GP-prior functions (d = 4: 1.41 against 1.28
+on average). Everywhere else v3's EI head stays: in 2-D (EI heads beat PI heads 2-4x on GP-prior
+functions), on grids and tables (columns with few repeated levels), with categorical columns and
+above 8 dimensions.
+
+A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
 """
 
 from __future__ import annotations
@@ -16,7 +25,31 @@ from __future__ import annotations
 import hashlib
 from dataclasses import dataclass
 
-__all__ = ["Route", "ROUTES", "route_for", "routed_digest", "default_identity"]
+import numpy as np
+
+__all__ = ["Kind", "Route", "ROUTES", "GRID_LEVELS", "kind_of", "route_for", "routed_digest", "default_identity"]
+
+
+GRID_LEVELS = 32  # a column with at most this many distinct values (and repeats) is a grid's or a table's
+
+
+@dataclass(frozen=True)
+class Kind:
+    """What routing looks at in a candidate set."""
+
+    d: int
+    categorical: bool  # some column is flagged categorical
+    grid: bool  # some ordered column takes few, repeated values (a grid or an HPO table)
+
+
+def kind_of(X, cat=None) -> Kind:
+    """The :class:`Kind` of the unit-cube candidates ``X`` ``(N, d)`` with categorical flags ``cat``."""
+    X = np.asarray(X)
+    n, d = X.shape
+    flags = np.zeros(d, bool) if cat is None else np.asarray(cat, dtype=bool)
+    limit = min(GRID_LEVELS, n // 2)
+    grid = any(len(np.unique(X[:, j])) <= limit for j in range(d) if not flags[j])
+    return Kind(d, bool(flags.any()), grid)
 
 
 @dataclass(frozen=True)
@@ -25,26 +58,29 @@ class Route:
 
     model: str
     acquisition: str
+    d_min: int
     d_max: int
-    categorical: bool  # serves candidate sets with categorical columns
+    categorical: bool  # serves sets with categorical columns
+    grid: bool  # serves grids and tables
 
-    def serves(self, d: int, categorical: bool, cascade: bool, has_first_stage: bool) -> bool:
-        """Whether this route decides a set of width ``d`` (with categorical columns if
-        ``categorical``); a cascade (``shortlist``) needs a model with a first stage."""
-        return d <= self.d_max and (self.categorical or not categorical) and (has_first_stage or not cascade)
+    def serves(self, kind: Kind, cascade: bool, has_first_stage: bool) -> bool:
+        """Whether this route decides a set of this kind; a cascade (``shortlist``) needs a model
+        with a first stage."""
+        return (self.d_min <= kind.d <= self.d_max and (self.categorical or not kind.categorical)
+                and (self.grid or not kind.grid) and (has_first_stage or not cascade))
 
 
 ROUTES = (
-    Route("v2", "ei", 8, False),
-    Route("v3", "ei", 16, True),
+    Route("v2", "pi", 3, 8, categorical=False, grid=False),
+    Route("v3", "ei", 1, 16, categorical=True, grid=True),
 )
 
 
-def route_for(d: int, categorical: bool, cascade: bool, first_stage: tuple[bool, ...], routes=ROUTES) -> int:
-    """Position in ``routes`` of the first route that serves the set (``first_stage``: whether each
-    route's model has a first stage). The last route serves everything its model can read."""
+def route_for(kind: Kind, cascade: bool, first_stage: tuple[bool, ...], routes=ROUTES) -> int:
+    """Position in ``routes`` of the first route that serves a set of this ``kind``
+    (``first_stage``: whether each route's model has a first stage); the last serves all."""
     for i, r in enumerate(routes):
-        if r.serves(d, categorical, cascade, first_stage[i]):
+        if r.serves(kind, cascade, first_stage[i]):
             return i
     return len(routes) - 1
 
