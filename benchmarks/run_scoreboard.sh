@@ -24,4 +24,5 @@ python benchmarks/scoreboard_compare.py --full v2-PI=models/v2:pi v2-EI=models/v
 # the shipped default, Optimizer() (routed; icee_bo/routing.py), quick form on every suite
 python benchmarks/scoreboard.py --label "shipped default Optimizer()" > $S/quick-default.md
 # through Optuna (issue 19): ICEESampler against TPESampler, GPSampler and RandomSampler
-python benchmarks/optuna_bench.py --out benchmarks/results/optuna --seeds 0 1 --budget 50 > benchmarks/results/optuna/table.md
+python benchmarks/optuna_bench.py --out benchmarks/results/optuna --seeds 0 1 2 3 4 --budget 50 > benchmarks/results/optuna/table.md
+python benchmarks/oracle_ratio.py > $S/oracle.md
