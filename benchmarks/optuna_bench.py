@@ -18,8 +18,8 @@ Problems:
 Each (problem, seed, sampler) is one study of ``--budget`` trials; samplers are seeded with the
 seed, and every study of a (problem, seed) gets the same first trial (enqueued), so the samplers
 differ from their first decision on. Records (one JSON line per study: values, regret curve, the
-per-trial time inside the sampler and the objective's own time) go to ``--out/runs.jsonl`` and
-finished studies are skipped.
+per-trial time inside the sampler and the objective's own time) go to ``--out/runs.jsonl`` (read
+together with a committed ``runs.jsonl.gz``) and finished studies are skipped.
 """
 
 from __future__ import annotations
@@ -206,8 +206,10 @@ def main(argv=None) -> int:
     a = p.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    path = out / "runs.jsonl"
-    recs = [json.loads(line) for line in path.read_text().splitlines()] if path.is_file() else []
+    from icee_bo.benchmarks.runner import read_records
+
+    path = out / "runs.jsonl"  # new studies are appended here, beside a committed runs.jsonl.gz
+    recs = read_records(out)
     if not a.table_only:
         done = {(r["problem"], r["sampler"], r["seed"], r["budget"]) for r in recs}
         with open(path, "a") as fh:

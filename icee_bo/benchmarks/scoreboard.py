@@ -57,12 +57,14 @@ class ScoreSuite:
 
 _V3 = "benchmarks/results/v3"
 SCOREBOARD = (
-    ScoreSuite("gp-d2", "gp-prior", {"dims": (2,), "count": 50}, 50, (0,), (0,), 12, f"{_V3}/gp-prior-d2"),
-    ScoreSuite("gp-d4", "gp-prior", {"dims": (4,), "count": 30}, 50, (0,), (0,), 12, f"{_V3}/gp-prior-d4"),
-    ScoreSuite("gp-d8", "gp-prior", {"dims": (8,), "count": 30}, 50, (0,), (0,), 12, f"{_V3}/gp-prior-d8"),
+    # the gp-prior and synthetic suites are cheap, so their quick form is their full form: one seed of
+    # the synthetic suite read 2-3x off its five (benchmarks/results/scoreboard/README.md)
+    ScoreSuite("gp-d2", "gp-prior", {"dims": (2,), "count": 50}, 50, (0,), (0,), None, f"{_V3}/gp-prior-d2"),
+    ScoreSuite("gp-d4", "gp-prior", {"dims": (4,), "count": 30}, 50, (0,), (0,), None, f"{_V3}/gp-prior-d4"),
+    ScoreSuite("gp-d8", "gp-prior", {"dims": (8,), "count": 30}, 50, (0,), (0,), None, f"{_V3}/gp-prior-d8"),
     ScoreSuite("gp-d16", "gp-prior", {"dims": (16,), "count": 10}, 50, (0,), (0,), 5, d=16),
     ScoreSuite("gp-d2-noisy", "gp-prior", {"dims": (2,), "count": 30, "variant": "noisy"}, 50, (0,), (0,), 12),
-    ScoreSuite("synthetic", "synthetic", {}, 50, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/synthetic-all-dims"),
+    ScoreSuite("synthetic", "synthetic", {}, 50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, f"{_V3}/synthetic-all-dims"),
     ScoreSuite("hpobench", "hpobench", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/hpobench"),
     ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet", d=9),
     ScoreSuite("nasbench201", "nasbench201", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/nasbench201"),
