@@ -19,7 +19,8 @@ def table(paths: list[str]) -> str:
         for r in data["rows"]:  # the last measurement of a (N, t) pair wins, as in the file's ratios
             cells.setdefault((r["n"], r["t"]), {})[r["method"]] = r["seconds"]
         for (n, t), v in sorted(cells.items()):
-            gp, ex, fa = v.get("gp-ei"), v.get("icee-greedy-exact"), v.get("icee-greedy-fast")
+            # the exact path: icee-greedy-exact, or the default icee-greedy (Optimizer() takes the exact path)
+            gp, ex, fa = v.get("gp-ei"), v.get("icee-greedy-exact", v.get("icee-greedy")), v.get("icee-greedy-fast")
             ms = lambda x: "-" if x is None else f"{x * 1e3:.1f}"
             ratio = lambda a, b: "-" if a is None or b is None else f"{a / b:.1f}x"
             lines.append(f"| {data['d']} | {n} | {t} | {ms(gp)} | {ms(ex)} | {ratio(gp, ex)} | {ms(fa)} | {ratio(gp, fa)} |")
