@@ -18,7 +18,8 @@ from icee_bo.core.params import is_int
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
-__all__ = ["CandidateScorer", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES", "intra_op_threads", "THREADS_LARGE_N"]
+__all__ = ["CandidateScorer", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES",
+           "intra_op_threads", "auto_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
 # at and above this many candidates a decision uses torch's thread count; below it one thread.
@@ -32,6 +33,12 @@ CASCADE_MIN_N = 512
 SHORTLIST_MIN = 128
 SHORTLIST_SQRT = 8.0
 SCREEN_CHUNK = 2048
+
+
+def auto_threads(n: int) -> int:
+    """The ``threads="auto"`` rule for a decision over ``n`` candidates (ICEE and the GP baselines):
+    one thread below :data:`THREADS_LARGE_N`, torch's current count above."""
+    return 1 if n < THREADS_LARGE_N else torch.get_num_threads()
 
 
 @contextlib.contextmanager
@@ -140,7 +147,7 @@ class CandidateScorer:
         self.shortlist = shortlist
         # "auto": one thread for small sets; for large ones every thread torch may use here (all cores
         # by default, 1 inside a benchmark worker that was limited to one)
-        self.threads = (1 if n < THREADS_LARGE_N else torch.get_num_threads()) if threads == "auto" else threads
+        self.threads = auto_threads(n) if threads == "auto" else threads
         with intra_op_threads(self.threads), torch.inference_mode():
             self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, width), once per campaign
             # the first stage's candidate features, when it may run

@@ -63,3 +63,22 @@ def test_gp_baselines_ask_batches_in_a_campaign():
         camp.tell(first[0], 1.0)  # first[1] stays pending
         batch = camp.ask(4)
         assert len(set(batch)) == 4 and not set(batch) & set(first)
+
+
+def test_gp_baselines_decide_on_one_thread_for_small_sets(monkeypatch):
+    # issue 17: GP-EI oversubscribed shared cores (2.6 s against 0.12 s per decision); like ICEE it now
+    # uses one thread below 4,096 candidates, and leaves torch's setting as it found it
+    import torch
+
+    from icee_bo.baselines import GPEI, GPThompson
+
+    seen = []
+    real = torch.set_num_threads
+    monkeypatch.setattr(torch, "set_num_threads", lambda n: (seen.append(n), real(n))[1])
+    before = torch.get_num_threads()
+    X = np.random.default_rng(0).random((64, 2))
+    for opt in (GPEI(), GPThompson()):
+        seen.clear()
+        opt.minimize(lambda x: float(((x - 0.3) ** 2).sum()), X, budget=4, seed=0)
+        assert torch.get_num_threads() == before
+        assert before == 1 or 1 in seen

@@ -24,6 +24,7 @@ from botorch.fit import fit_gpytorch_mll
 from botorch.models import SingleTaskGP
 from gpytorch.mlls import ExactMarginalLogLikelihood
 
+from icee_bo.decision import auto_threads, intra_op_threads
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.core.minimize import MinimizeMixin
 from icee_bo.core.proposer import pending_of
@@ -86,7 +87,13 @@ class _GPProposer(MinimizeMixin):
     def propose(self, state, index, y, excluded, q, rng, pending=None):
         """One point: the analytic acquisition maximised over the free candidates. Several points,
         or any pending ones: BoTorch's sequential greedy ``optimize_acqf_discrete`` on the MC
-        acquisition with the pending points as ``X_pending`` (failed points are only excluded)."""
+        acquisition with the pending points as ``X_pending`` (failed points are only excluded).
+        Runs on one thread below 4,096 candidates, as ICEE does (``decision.auto_threads``): extra
+        threads gain nothing on small fits and cost most when processes share the cores."""
+        with intra_op_threads(auto_threads(len(excluded))):
+            return self._propose(state, index, y, excluded, q, rng, pending)
+
+    def _propose(self, state, index, y, excluded, q, rng, pending):
         index = np.asarray(index)
         model = fit_gp(state[index], y)
         free = self._free(excluded)
@@ -187,7 +194,7 @@ class GPThompson(_GPProposer):
     def __init__(self, max_joint: int = 2048):
         self.max_joint = max_joint
 
-    def propose(self, state, index, y, excluded, q, rng, pending=None):
+    def _propose(self, state, index, y, excluded, q, rng, pending):
         """``q`` joint posterior draws; each gives its argmax among the points not yet chosen."""
         model = fit_gp(state[np.asarray(index)], y)
         free = self._free(excluded)
