@@ -138,6 +138,18 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _optuna_asks(args: argparse.Namespace) -> list[dict]:
+    """Optuna's own ask (TPESampler, ICEESampler) with ``--t`` completed trials, in this same run."""
+    from icee_bo.benchmarks.scale import OPTUNA_SAMPLERS, optuna_ask_time
+
+    rows = []
+    for smp in OPTUNA_SAMPLERS:
+        s = optuna_ask_time(smp, args.t, d=args.d, repeats=args.repeats)
+        rows.append({"sampler": smp, "t": args.t, "d": args.d, "seconds": s})
+        print(f"optuna {smp:<5} ask with t={args.t} completed trials: {s * 1e3:.2f} ms", flush=True)
+    return rows
+
+
 def _scale(args: argparse.Namespace) -> int:
     import json
 
@@ -181,14 +193,7 @@ def _scale(args: argparse.Namespace) -> int:
         measure(n, args.t)
     for t in args.ts:
         measure(args.n, t)
-    optuna_rows = []
-    if args.optuna:
-        from icee_bo.benchmarks.scale import OPTUNA_SAMPLERS, optuna_ask_time
-
-        for smp in OPTUNA_SAMPLERS:  # Optuna's own ask, with --t completed trials, in this same run
-            s = optuna_ask_time(smp, args.t, d=args.d, repeats=args.repeats)
-            optuna_rows.append({"sampler": smp, "t": args.t, "d": args.d, "seconds": s})
-            print(f"optuna {smp:<5} ask with t={args.t} completed trials: {s * 1e3:.2f} ms", flush=True)
+    optuna_rows = _optuna_asks(args) if args.optuna else []
     campaigns = []
     if args.campaign_n:
         from icee_bo.benchmarks.scale import campaign_decision_time
