@@ -281,6 +281,7 @@ def choose(log_scores: torch.Tensor, excluded: torch.Tensor, mode: str, gen: tor
     """
     if mode not in MODES:
         raise InputError(f"mode must be one of {MODES}, got {mode!r}")
+    excluded = excluded.to(log_scores.device)  # the campaign's mask lives on the CPU; the scores may not
     free = (~excluded).sum(1)
     if int(free.min()) < q:
         raise InputError(f"Asked for {q} points but only {int(free.min())} candidates remain")

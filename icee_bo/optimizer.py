@@ -181,7 +181,7 @@ class Optimizer(MinimizeMixin):
         y = np.asarray(y, dtype=np.float64)
         if self.batch == "sample" and q > 1:
             # q draws from exp(score) without replacement, whatever the single-point mode
-            return choose(self.log_scores(state, index, y).view(1, -1), excl, "sample", gen, q)[0].numpy()
+            return choose(self.log_scores(state, index, y).view(1, -1), excl, "sample", gen, q)[0].cpu().numpy()
         pending = _pending(excluded, index, pending)
         hist_i, hist_y = fantasy_history(index, y, pending)
         chosen: list[int] = []
