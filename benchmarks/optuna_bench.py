@@ -39,12 +39,17 @@ SAMPLERS = ("icee", "tpe", "gp", "random")
 
 
 def _sampler(name: str, seed: int):
+    """A sampler by name; ``icee:key=value,...`` is ICEESampler with those settings (the candidate mix)."""
     import optuna
 
-    if name == "icee":
+    if name.startswith("icee"):
         from icee_bo.integrations.optuna import ICEESampler
 
-        return ICEESampler(seed=seed)
+        kw = {}
+        for item in filter(None, name.partition(":")[2].split(",")):
+            k, v = item.split("=")
+            kw[k] = int(v) if k != "radii" else tuple(float(r) for r in v.split("/"))
+        return ICEESampler(seed=seed, **kw)
     return {"tpe": optuna.samplers.TPESampler, "gp": optuna.samplers.GPSampler,
             "random": optuna.samplers.RandomSampler}[name](seed=seed)
 
@@ -153,7 +158,7 @@ def run_study(problem, sampler_name: str, seed: int, budget: int) -> dict:
         per_trial.append(sum(times[n0:]))  # seconds inside the sampler for this trial
     values = np.array([t.value for t in study.trials])
     extra = {}
-    if sampler_name == "icee":  # which weights decided: the shipped default's routes
+    if sampler_name.startswith("icee"):  # which weights decided: the shipped default's routes
         from icee_bo.routing import ROUTES, default_identity
 
         extra = {"model": default_identity(), "routes": [f"{r.model}-{r.acquisition}" for r in ROUTES]}

@@ -11,10 +11,10 @@ How a decision is made (``sample_relative``):
   of the unit cube: a float is linear or log-scaled over ``[low, high]``; an integer is placed at
   its grid position (``step``, or log-scaled when ``log=True``); a categorical is a code column
   flagged categorical, compared by match/mismatch by a model with categorical inputs.
-* **Candidates.** A scrambled Sobol set of ``n_candidates`` points, plus ``n_local`` Gaussian
-  perturbations around each of the ``n_best`` best trials at each radius in ``radii`` (late-budget
-  exploitation), plus every point of the space when it is discrete with at most ``n_candidates``
-  points. Each point is rounded to what the distributions can produce.
+* **Candidates.** A scrambled Sobol set of ``n_candidates`` points (fresh each decision), plus, if
+  ``n_local > 0``, Gaussian perturbations around each of the ``n_best`` best trials at each radius in
+  ``radii``; or every point of the space when it is discrete with at most ``n_candidates`` points.
+  Each point is rounded to what the distributions can produce.
 * **History and trial states.** COMPLETE trials are the history (values negated for
   ``direction="maximize"``). RUNNING trials with a known point are pending: the model never proposes
   them and, with the optimiser's batch rule, treats them as it treats pending campaign points.
@@ -121,9 +121,14 @@ class ICEESampler(BaseSampler):
 
     Args:
         optimizer: an :class:`icee_bo.Optimizer` (default ``Optimizer()``, the shipped model).
-        n_candidates: Sobol candidates per decision (the default was measured for time; see README).
+        n_candidates: Sobol candidates per decision. The default, 256, sits in the range of candidate
+            counts the models were trained on (128-320); measured through Optuna (5 seeds,
+            ``benchmarks/results/optuna/mix.md``) against 1,024 Sobol points plus 288 local ones, it
+            had 0.34x the regret on 2-8-D functions and 0.40-0.48x on HPOBench at 25-50 trials (FCNet:
+            0.59x at 25, 10x at 50), and asks in about half the time.
         n_best, radii, n_local: local candidates: ``n_local`` points at each radius (standard
-            deviation in the unit cube) around each of the ``n_best`` best trials.
+            deviation in the unit cube) around each of the ``n_best`` best trials (default none: they
+            raised the regret 2x on the same benchmark, except late on FCNet).
         n_startup_trials: completed trials before the first relative decision (at least 1).
         independent_sampler: samples the startup trials and the parameters outside the relative
             space (default ``RandomSampler(seed)``).
@@ -140,8 +145,8 @@ class ICEESampler(BaseSampler):
         True
     """
 
-    def __init__(self, optimizer=None, n_candidates: int = 1024, n_best: int = 3, radii=(0.01, 0.05, 0.15),
-                 n_local: int = 32, n_startup_trials: int = 1, independent_sampler: BaseSampler | None = None,
+    def __init__(self, optimizer=None, n_candidates: int = 256, n_best: int = 3, radii=(0.01, 0.05, 0.15),
+                 n_local: int = 0, n_startup_trials: int = 1, independent_sampler: BaseSampler | None = None,
                  pending_timeout: float = 5.0, seed: int | None = None):
         from icee_bo.decision import _is_int
 
