@@ -24,8 +24,8 @@ def _manifest_module():
 
 def test_results_root_holds_only_versions_and_the_shared_studies():
     names = {p.name for p in RESULTS.iterdir()}
-    loose = {n for n in names if not re.fullmatch(r"v\d+", n)} - {"scoreboard", "optuna"}
-    assert not loose, f"results outside benchmarks/results/<version>/: {sorted(loose)}"
+    loose = {n for n in names if not re.fullmatch(r"v\d+", n)} - {"scoreboard", "optuna", "speed"}
+    assert not loose, f"results outside benchmarks/results/<version>/ and the cross-model studies (scoreboard, optuna, speed of the shipped default): {sorted(loose)}"
     assert {"v1", "v2", "v3"} <= names
 
 
