@@ -210,3 +210,42 @@ def test_save_errors_name_the_real_path(tmp_path):
     with pytest.raises((InputError, CampaignFileError)) as e:
         camp.save(tmp_path / "adir")  # a directory, not a file
     assert str(tmp_path / "adir") in str(e.value) and ".tmp" not in str(e.value)
+
+
+def test_the_fast_schema_check_accepts_nothing_the_strict_one_refuses(tmp_path):
+    # issue 17: a 200k-trial file took 13-17 s to load, 95% of it jsonschema; the compiled validator
+    # decides now, so it must never accept a file the strict (int-is-int) validator refuses
+    import copy
+    import random
+
+    import fastjsonschema
+
+    from icee_bo.core.campaign_file import _fast_validator, _validator
+
+    camp = Campaign(pd.DataFrame({"a": np.arange(6.0), "s": list("abcabc")}), seed=0, optimizer=RandomSearch())
+    b = camp.ask(3)
+    camp.tell(b[0], 1.0)
+    camp.mark_failed(b[1])
+    camp.save(tmp_path / "c.json")
+    data = json.loads((tmp_path / "c.json").read_text())
+    paths = []
+
+    def walk(o, at):
+        paths.append(at)
+        for k, v in (o.items() if isinstance(o, dict) else enumerate(o) if isinstance(o, list) else ()):
+            walk(v, at + [k])
+
+    walk(data, [])
+    rng = random.Random(0)
+    for _ in range(400):
+        d = copy.deepcopy(data)
+        at = rng.choice(paths[1:])
+        parent = d
+        for k in at[:-1]:
+            parent = parent[k]
+        parent[at[-1]] = rng.choice([1.0, 2, True, None, "x", [], {}, -1, 1.5, [1, 1]])
+        try:
+            _fast_validator(3)(d)
+        except fastjsonschema.JsonSchemaException:
+            continue
+        assert _validator(3).is_valid(d), at
