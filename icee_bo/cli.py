@@ -231,8 +231,8 @@ def _scale(args: argparse.Namespace) -> int:
 
 
 def _bench_names() -> dict[str, str]:
-    from icee_bo.benchmarks.runner import METHODS
-    from icee_bo.benchmarks.suites import GP_VARIANTS, SUITES
+    from icee_bo.benchmarks.names import GP_VARIANTS, SUITES
+    from icee_bo.core.registry import METHODS
 
     return {"@SUITES@": str(list(SUITES)), "@METHODS@": str(list(METHODS)), "@VARIANTS@": str(sorted(GP_VARIANTS))}
 

@@ -308,7 +308,7 @@ def test_help_does_not_import_torch():
     code = """
 import contextlib, io, sys
 from icee_bo.cli import build_parser
-for argv in (["--help"], ["train", "--help"], ["scale", "--help"], ["demo", "--help"]):
+for argv in (["--help"], ["train", "--help"], ["scale", "--help"], ["demo", "--help"], ["bench", "--help"]):
     with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):
         build_parser().parse_args(argv)
 print(sorted(m for m in sys.modules if m == "torch" or m.startswith("icee_bo.")))

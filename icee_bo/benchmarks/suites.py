@@ -18,20 +18,11 @@ from typing import Callable
 import numpy as np
 import torch
 
+from icee_bo.benchmarks.names import GP_VARIANTS, SUITES, SYNTHETIC
 from icee_bo.priors import GPPriorConfig, sample_gp_tasks
 from icee_bo.errors import InputError
 
 __all__ = ["Task", "SUITES", "GP_VARIANTS", "OUTPUT_TRANSFORMS", "SYNTHETIC", "build_tasks", "make_task"]
-
-GP_VARIANTS = {
-    "in": {},
-    "short-ls": {"lengthscale_range": (0.03, 0.07)},
-    "long-ls": {"lengthscale_range": (0.5, 1.5)},
-    "noisy": {"noise_prob": 1.0, "noise_range": (0.1, 0.1)},
-    "log": {},  # the "in" functions, observed through a log (see OUTPUT_TRANSFORMS)
-    "power": {},  # the "in" functions, observed through a 4th power
-}
-
 
 def _log_transform(f: np.ndarray) -> np.ndarray:
     lo, span = f.min(), f.max() - f.min()
@@ -46,16 +37,6 @@ def _power_transform(f: np.ndarray) -> np.ndarray:
 # increasing maps of the "in" functions: the optimiser sees the transformed values, while regret is
 # measured on the original ones, so each table is directly comparable with the "in" table
 OUTPUT_TRANSFORMS = {"log": _log_transform, "power": _power_transform}
-
-# name: (constructor kwargs for each dimension it runs at); None = its standard dimension
-SYNTHETIC = {
-    "Branin": [None], "SixHumpCamel": [None], "Ackley": [2, 4, 8], "Levy": [2, 4, 8],
-    "Rosenbrock": [2, 4, 8], "Michalewicz": [2, 4, 8], "DropWave": [None], "EggHolder": [None],
-    "HolderTable": [None], "Hartmann": [3, 6], "StyblinskiTang": [2, 4, 8], "Shekel": [None],
-    "Beale": [None], "Griewank": [2, 4, 8],
-}
-SUITES = ("gp-prior", "synthetic", "hpobench", "fcnet", "nasbench201")
-
 
 @dataclass
 class Task:
