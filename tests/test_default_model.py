@@ -73,3 +73,24 @@ def test_v3_decisions_are_invariant_to_increasing_transforms():
 def test_v3_reads_16_dimensions_and_categorical_flags():
     cfg = load_model("v3").cfg
     assert cfg.d_max >= 16 and cfg.categorical and cfg.screen
+
+
+def test_a_campaign_saved_with_the_old_default_names_the_model_to_load_it_with(tmp_path):
+    # before the routed default, Optimizer() was v3 alone: such a file names v3, and loads with it
+    import json
+
+    from icee_bo import Campaign
+    from icee_bo.checkpoints import read_config
+    from icee_bo.errors import CampaignFileError
+
+    X = np.random.default_rng(0).random((32, 3))
+    camp = Campaign(X, seed=0)
+    camp.tell(0, 1.0)
+    camp.save(tmp_path / "c.json")
+    data = json.loads((tmp_path / "c.json").read_text())
+    data["settings"]["optimizer"]["model_sha256"] = read_config("v3")["weights_sha256"]
+    (tmp_path / "c.json").write_text(json.dumps(data))
+    with pytest.raises(CampaignFileError, match="Optimizer\\(model='v3'"):
+        Campaign.load(tmp_path / "c.json")
+    again = Campaign.load(tmp_path / "c.json", optimizer=Optimizer(model="v3"))
+    assert again.history[0]["value"] == 1.0

@@ -133,10 +133,17 @@ def proposer_from_settings(settings: dict):
         raise InputError(f"settings.class {cls!r} cannot be rebuilt")
     params = settings["params"] if "params" in settings else _legacy_params(settings)
     opt = proposer_class(cls)(**params)
-    if cls == "Optimizer":
-        if opt.digest() != settings.get("model_sha256"):
-            raise InputError(f"settings.model_sha256 does not match the model at {params.get('model')!r} "
-                             "(it was replaced)")
+    if cls == "Optimizer" and opt.digest() != settings.get("model_sha256"):
+        if params.get("model") is None:  # saved with the shipped default of its day
+            from icee_bo.checkpoints import read_config, shipped_models
+
+            same = [n for n in shipped_models() if read_config(n)["weights_sha256"] == settings.get("model_sha256")]
+            hint = (f"; it was decided by the shipped model {same[0]!r}: load it with "
+                    f"optimizer=Optimizer(model={same[0]!r}, ...)") if same else ""
+            raise InputError("settings.model_sha256 is not the shipped default's: the default changed since this "
+                             f"campaign was saved (it now routes between shipped models){hint}")
+        raise InputError(f"settings.model_sha256 does not match the model at {params.get('model')!r} "
+                         "(it was replaced)")
     return opt
 
 
