@@ -15,7 +15,6 @@ import torch
 from icee_bo.checkpoints import load_model, shipped_model_path
 from icee_bo.core.minimize import MinimizeMixin, OptimizationResult, run_minimize
 from icee_bo.core.proposer import Proposer
-from icee_bo.core.proposer import pending_of as _pending
 from icee_bo.decision import MODES, CandidateScorer, check_scoring_settings, choose, fantasy_history
 from icee_bo.errors import CallbackError, EvaluationError, InputError, OptimizationInterrupted
 from icee_bo.model import ICEEModel
@@ -172,18 +171,16 @@ class Optimizer(MinimizeMixin):
         idx = torch.as_tensor(np.asarray(index), dtype=torch.long).view(1, -1)
         return state.log_scores(idx, torch.as_tensor(np.asarray(y, dtype=np.float64)).view(1, -1))[0]
 
-    def propose(self, state, index, y, excluded, q, rng, pending=None):
+    def propose(self, state, history, q, rng):
         """See :class:`Proposer`. Pending points are never proposed; with ``batch="fantasy"`` they
         are also fantasised at the incumbent value (failed points are only excluded)."""
         gen = torch.Generator().manual_seed(int(rng.integers(2**62)))
-        excl = torch.as_tensor(np.asarray(excluded, dtype=bool)).view(1, -1)
-        index = np.asarray(index, dtype=np.int64)
-        y = np.asarray(y, dtype=np.float64)
+        excl = torch.as_tensor(history.excluded).view(1, -1)
+        index, y = history.index, history.y
         if self.batch == "sample" and q > 1:
             # q draws from exp(score) without replacement, whatever the single-point mode
             return choose(self.log_scores(state, index, y).view(1, -1), excl, "sample", gen, q)[0].cpu().numpy()
-        pending = _pending(excluded, index, pending)
-        hist_i, hist_y = fantasy_history(index, y, pending)
+        hist_i, hist_y = fantasy_history(index, y, history.pending)
         chosen: list[int] = []
         excl = excl.clone()
         for _ in range(q):

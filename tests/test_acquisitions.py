@@ -87,10 +87,10 @@ def test_oracle_pi_is_the_exact_pi_and_beats_random():
     pi = exact_probability_of_improvement(torch.as_tensor(h.x[idx]), torch.as_tensor(y), torch.as_tensor(h.x),
                                           torch.as_tensor(h.lengthscale), h.outputscale, h.kernel, h.noise_std)
     free = np.setdiff1d(np.arange(256), idx)
-    excluded = np.zeros(256, dtype=bool)
-    excluded[idx] = True
+    from icee_bo.core.proposer import History
+
     oracle = OracleGP(h, "pi")
-    got = oracle.propose(oracle.prepare(task.X), idx, y, excluded, 1, np.random.default_rng(0))[0]
+    got = oracle.propose(oracle.prepare(task.X), History.of(idx, y, 256), 1, np.random.default_rng(0))[0]
     assert got == free[int(pi[free].argmax())]
     for rule, q in (("ei", 0.02), ("ucb", 0.02), ("ts", 0.1)):  # Thompson sampling explores more
         res = OracleGP(h, rule).minimize(lambda i: float(task.values[i]), task.X, budget=20, seed=0, by_index=True)

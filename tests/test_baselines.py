@@ -5,6 +5,7 @@ from botorch.optim import optimize_acqf_discrete
 from icee_bo import Optimizer
 from icee_bo.baselines import GPEI, GPThompson, ICEEAcquisition, RandomSearch
 from icee_bo.candidates import to_unit_cube
+from icee_bo.core.proposer import History
 
 
 def test_botorch_adapter_picks_the_same_point(tiny_model):
@@ -13,12 +14,10 @@ def test_botorch_adapter_picks_the_same_point(tiny_model):
     index = np.array([3, 50, 120, 7])
     y = np.array([1.0, -0.5, 0.3, 2.0])
     opt = Optimizer(model=tiny_model, mode="greedy")
-    excluded = np.zeros(300, dtype=bool)
-    excluded[index] = True
     state = opt.prepare(to_unit_cube(X))
-    expected = int(opt.propose(state, index, y, excluded, 1, np.random.default_rng(0))[0])
+    expected = int(opt.propose(state, History.of(index, y, 300), 1, np.random.default_rng(0))[0])
     acq = ICEEAcquisition(opt, X, index, y)
-    free = np.nonzero(~excluded)[0]
+    free = np.setdiff1d(np.arange(300), index)
     x, _ = optimize_acqf_discrete(acq, q=1, choices=torch.as_tensor(X[free]))
     assert np.allclose(x.numpy()[0], X[expected])
 
@@ -46,10 +45,8 @@ def test_botorch_adapter_supports_q_greater_than_one_with_x_pending(tiny_model):
     picked = [int(np.argmin(((X - r.numpy()) ** 2).sum(1))) for r in x]
     # BoTorch's sequential greedy with X_pending = the fantasy batch of the same optimiser
     opt = Optimizer(model=tiny_model, mode="greedy", batch="fantasy")
-    excluded = np.zeros(120, dtype=bool)
-    excluded[index] = True
     state = opt.prepare(to_unit_cube(X))
-    assert sorted(picked) == sorted(opt.propose(state, index, y, excluded, 4, np.random.default_rng(0)).tolist())
+    assert sorted(picked) == sorted(opt.propose(state, History.of(index, y, 120), 4, np.random.default_rng(0)).tolist())
 
 
 def test_gp_baselines_ask_batches_in_a_campaign():

@@ -56,17 +56,17 @@ def test_failed_points_are_not_passed_as_pending_to_any_proposer():
     calls = []
 
     class Spy(RandomSearch):
-        def propose(self, state, index, y, excluded, q, rng, pending=None):
-            calls.append((np.nonzero(excluded)[0].tolist(), None if pending is None else list(pending)))
-            return super().propose(state, index, y, excluded, q, rng, pending)
+        def propose(self, state, history, q, rng):
+            calls.append((np.nonzero(history.excluded)[0].tolist(), history.pending.tolist(), history.failed.tolist()))
+            return super().propose(state, history, q, rng)
 
     camp = Campaign(X, seed=0, optimizer=Spy())
     a = camp.ask(2)
     camp.mark_failed(a[0])
     camp.tell(a[1], 1.0)
     camp.ask(1)
-    excluded, pending = calls[-1]
-    assert a[0] in excluded and pending == []
+    excluded, pending, failed = calls[-1]
+    assert a[0] in excluded and pending == [] and failed == [a[0]]
 
 
 # -- 3. the campaign owns a copy -------------------------------------------------------------

@@ -47,10 +47,11 @@ def test_tpe_space_grids_categories_and_snapping():
 def test_tpe_batch_and_pending_are_distinct_and_free():
     X = np.random.default_rng(2).random((64, 2))
     s = TPE().prepare(X)
-    excluded = np.zeros(64, bool)
-    excluded[[0, 1, 2, 3, 4]] = True  # 0..2 evaluated, 3 and 4 pending
-    picks = TPE().propose(s, np.array([0, 1, 2]), np.array([1.0, 0.5, 2.0]), excluded, 6, np.random.default_rng(0))
-    assert len(set(picks.tolist())) == 6 and not excluded[picks].any()
+    from icee_bo.core.proposer import History
+
+    history = History.of([0, 1, 2], [1.0, 0.5, 2.0], 64, pending=[3, 4], failed=[5])  # 0..2 told, 3, 4 pending
+    picks = TPE().propose(s, history, 6, np.random.default_rng(0))
+    assert len(set(picks.tolist())) == 6 and not history.excluded[picks].any()
 
 
 def test_floored_ratio():

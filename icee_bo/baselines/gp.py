@@ -27,7 +27,6 @@ from gpytorch.mlls import ExactMarginalLogLikelihood
 from icee_bo.decision import auto_threads, intra_op_threads
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.core.minimize import MinimizeMixin
-from icee_bo.core.proposer import pending_of
 from icee_bo.values import standardize
 
 __all__ = ["GPEI", "GPPI", "GPUCB", "GPThompson", "fit_gp"]
@@ -84,20 +83,19 @@ class _GPProposer(MinimizeMixin):
     def _free(self, excluded) -> np.ndarray:
         return np.nonzero(~np.asarray(excluded))[0]
 
-    def propose(self, state, index, y, excluded, q, rng, pending=None):
+    def propose(self, state, history, q, rng):
         """One point: the analytic acquisition maximised over the free candidates. Several points,
         or any pending ones: BoTorch's sequential greedy ``optimize_acqf_discrete`` on the MC
         acquisition with the pending points as ``X_pending`` (failed points are only excluded).
         Runs on one thread below 4,096 candidates, as ICEE does (``decision.auto_threads``): extra
         threads gain nothing on small fits and cost most when processes share the cores."""
-        with intra_op_threads(auto_threads(len(excluded))):
-            return self._propose(state, index, y, excluded, q, rng, pending)
+        with intra_op_threads(auto_threads(history.n)):
+            return self._propose(state, history, q, rng)
 
-    def _propose(self, state, index, y, excluded, q, rng, pending):
-        index = np.asarray(index)
+    def _propose(self, state, history, q, rng):
+        index, y, pending = history.index, history.y, history.pending
         model = fit_gp(state[index], y)
-        free = self._free(excluded)
-        pending = pending_of(excluded, index, pending)
+        free = self._free(history.excluded)
         if q > 1 or len(pending):
             return self._propose_batch(model, state, index, y, free, pending, q, rng)
         acq = self.acquisition(model, _standardized(y))
@@ -194,10 +192,10 @@ class GPThompson(_GPProposer):
     def __init__(self, max_joint: int = 2048):
         self.max_joint = max_joint
 
-    def _propose(self, state, index, y, excluded, q, rng, pending):
+    def _propose(self, state, history, q, rng):
         """``q`` joint posterior draws; each gives its argmax among the points not yet chosen."""
-        model = fit_gp(state[np.asarray(index)], y)
-        free = self._free(excluded)
+        model = fit_gp(state[history.index], history.y)
+        free = self._free(history.excluded)
         if len(free) > self.max_joint:
             free = np.sort(rng.choice(free, self.max_joint, replace=False))
         seed = int(rng.integers(2**31))

@@ -69,11 +69,11 @@ class OracleGP(MinimizeMixin):
         return (torch.as_tensor(h.lengthscale, dtype=torch.float64).view(1, -1), torch.tensor([h.outputscale]),
                 torch.tensor([h.kernel]), torch.tensor([h.noise_std]))
 
-    def propose(self, state, index, y, excluded, q, rng, pending=None):
+    def propose(self, state, history, q, rng):
         if q != 1:
             raise InputError(f"{self.name} proposes one point at a time, got {q=}")
-        index, y = np.asarray(index), np.asarray(y, dtype=np.float64)
-        free = np.nonzero(~np.asarray(excluded))[0]
+        index, y = history.index, history.y
+        free = np.nonzero(~history.excluded)[0]
         xh = state[index].unsqueeze(0)
         yh = torch.as_tensor(y).view(1, -1)
         mu = 0.0  # the prior's mean: gp-prior tasks are zero-mean draws (no output warp)

@@ -28,8 +28,8 @@ class RandomSearch(MinimizeMixin):
         """Random search keeps no per-candidate-set state."""
         return None
 
-    def propose(self, state, index, y, excluded, q, rng, pending=None):
-        free = np.nonzero(~np.asarray(excluded))[0]
+    def propose(self, state, history, q, rng):
+        free = np.nonzero(~history.excluded)[0]
         if len(free) < q:
             raise InputError(f"Asked for {q} points but only {len(free)} candidates remain")
         return rng.choice(free, size=q, replace=False)

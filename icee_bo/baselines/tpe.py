@@ -24,7 +24,7 @@ import numpy as np
 
 from icee_bo.errors import InputError
 from icee_bo.core.minimize import MinimizeMixin
-from icee_bo.core.proposer import pending_of
+
 
 __all__ = ["TPE", "GRID_LEVELS"]
 
@@ -106,19 +106,19 @@ class TPE(MinimizeMixin):
                 dist += (Xf[:, j] - target) ** 2
         return int(free[np.argmin(dist)])
 
-    def propose(self, state: _Space, index, y, excluded, q, rng, pending=None):
+    def propose(self, state: _Space, history, q, rng):
         optuna = _optuna()
-        excluded = np.array(excluded, dtype=bool)
+        excluded = history.excluded
         if int((~excluded).sum()) < q:
             raise InputError(f"Asked for {q} points but only {int((~excluded).sum())} candidates remain")
         dists = self._distributions(state)
         sampler = optuna.samplers.TPESampler(seed=int(rng.integers(2**31)))
         study = optuna.create_study(sampler=sampler, direction="minimize")
         study.add_trials([optuna.trial.create_trial(params=self._params(state, int(i)), distributions=dists,
-                                                    value=float(v)) for i, v in zip(index, y)])
-        pending = pending_of(excluded, index, pending)  # running trials (failed points are only excluded)
+                                                    value=float(v)) for i, v in zip(history.index, history.y)])
+        # pending points are running trials; failed points are only excluded
         study.add_trials([optuna.trial.create_trial(params=self._params(state, int(i)), distributions=dists,
-                                                    state=optuna.trial.TrialState.RUNNING) for i in pending])
+                                                    state=optuna.trial.TrialState.RUNNING) for i in history.pending])
         picks = []
         for _ in range(q):
             trial = study.ask(fixed_distributions=dists)

@@ -21,13 +21,14 @@ def time_decisions(method, n: int, t: int, d: int = 2, repeats: int = 5, seed: i
     X = rng.random((n, d))
     y_all = np.sin(6 * X).sum(1) + 0.1 * rng.standard_normal(n)
     index = rng.choice(n, size=t, replace=False)
-    excluded = np.zeros(n, dtype=bool)
-    excluded[index] = True
+    from icee_bo.core.proposer import History
+
+    history = History.of(index, y_all[index], n)
     state = method.prepare(X)
     times = []
     for _ in range(repeats + 1):
         t0 = time.perf_counter()
-        method.propose(state, index, y_all[index], excluded, 1, rng)
+        method.propose(state, history, 1, rng)
         times.append(time.perf_counter() - t0)
     return float(np.median(times[1:]))  # the first call warms up
 

@@ -19,7 +19,7 @@ import numpy as np
 from icee_bo.candidates import as_index_list, to_minimized
 from icee_bo.core.encoding import LOG_DEFAULT, CandidateEncoder
 from icee_bo.core.params import check_bool, check_int, is_int
-from icee_bo.core.proposer import check_width, traits
+from icee_bo.core.proposer import History, check_width, traits
 from icee_bo.core.trials import TrialLog, TrialState
 from icee_bo.errors import DecisionError, InputError
 
@@ -175,8 +175,9 @@ class AskTell:
             self._state = self.optimizer.prepare(U, cat) if cat.any() else self.optimizer.prepare(U)
         # pending: asked and not told (and this batch's picks so far); failed points are
         # excluded but never pending, so no proposer fantasises a value for them
-        pending = np.setdiff1d(np.array(self.pending + chosen, dtype=np.int64), idx)
-        new = [int(a) for a in self.optimizer.propose(self._state, idx, y, excluded, q, self.rng, pending=pending)]
+        history = History.of(idx, y, len(excluded), pending=np.setdiff1d(np.array(self.pending + chosen, dtype=np.int64), idx),
+                             failed=self.failed)
+        new = [int(a) for a in self.optimizer.propose(self._state, history, q, self.rng)]
         if len(set(new)) != len(new) or excluded[new].any():
             raise DecisionError(f"{self.traits.name} proposed {new}, which repeats an evaluated, pending, "
                                 "failed or already chosen candidate")

@@ -18,7 +18,7 @@ import numpy as np
 
 from icee_bo.errors import InputError
 
-__all__ = ["Proposer", "ProposerBase", "Traits", "traits", "check_width", "pending_of"]
+__all__ = ["Proposer", "ProposerBase", "Traits", "traits", "check_width", "History"]
 
 
 class Proposer(Protocol):
@@ -38,22 +38,51 @@ class Proposer(Protocol):
         bool flag of the columns that hold category codes.
         """
 
-    def propose(self, state: Any, index: np.ndarray, y: np.ndarray, excluded: np.ndarray, q: int,
-                rng: np.random.Generator, pending: np.ndarray | None = None) -> np.ndarray:
-        """Next ``q`` distinct candidate indices.
+    def propose(self, state: Any, history: "History", q: int, rng: np.random.Generator) -> np.ndarray:
+        """Next ``q`` distinct candidate indices, none of them in ``history.excluded``.
 
         Args:
             state: what :meth:`prepare` returned for this candidate set.
-            index: ``(t,)`` evaluated indices (t >= 1); y: ``(t,)`` float64 values (lower is better);
-            excluded: ``(N,)`` bool, True for evaluated, pending and failed candidates (never proposed);
-            q: how many; rng: the campaign's random stream;
-            pending: ``(p,)`` sorted indices asked and not yet told (failed ones are not pending:
-                they are excluded, and no value is imagined for them); None: every excluded
-                candidate not in ``index`` (for callers that track no failures).
+            history: the told points and values, the pending points and the failed points, separately.
+            q: how many; rng: the campaign's random stream.
 
         Returns:
-            ``(q,)`` int64 indices, none of them excluded.
+            ``(q,)`` int64 indices.
         """
+
+
+@dataclass(frozen=True)
+class History:
+    """What a proposer decides from: positions into the candidate set of ``n`` rows.
+
+    Attributes:
+        index: ``(t,)`` told candidates (t >= 1), in the order they were first told.
+        y: ``(t,)`` float64 values (replicate means), lower is better.
+        pending: ``(p,)`` sorted candidates asked and not yet told (with the earlier picks of the
+            same batch): never proposed, and a proposer may condition on them.
+        failed: ``(f,)`` sorted candidates marked failed: never a value, never proposed, never pending.
+        n: candidates in the set.
+    """
+
+    index: np.ndarray
+    y: np.ndarray
+    pending: np.ndarray
+    failed: np.ndarray
+    n: int
+
+    @classmethod
+    def of(cls, index, y, n: int, pending=(), failed=()) -> "History":
+        """A history from sequences (as int64 / float64 arrays)."""
+        return cls(np.asarray(index, dtype=np.int64), np.asarray(y, dtype=np.float64),
+                   np.unique(np.asarray(pending, dtype=np.int64)), np.unique(np.asarray(failed, dtype=np.int64)), int(n))
+
+    @property
+    def excluded(self) -> np.ndarray:
+        """``(n,)`` bool: told, pending or failed (what no proposal may contain)."""
+        mask = np.zeros(self.n, dtype=bool)
+        for part in (self.index, self.pending, self.failed):
+            mask[part] = True
+        return mask
 
 
 class ProposerBase:
@@ -89,10 +118,3 @@ def check_width(t: Traits, d: int) -> None:
     """
     if t.d_max is not None and d > t.d_max:
         raise InputError(f"candidates encode to d={d} columns, but the model supports at most d_max={t.d_max}")
-
-
-def pending_of(excluded, index, pending) -> np.ndarray:
-    """The pending indices a proposer conditions on: ``pending``, or (None) every excluded, unevaluated one."""
-    if pending is None:
-        return np.setdiff1d(np.nonzero(np.asarray(excluded))[0], index)
-    return np.asarray(pending, dtype=np.int64)

@@ -52,6 +52,7 @@ try:
 except ImportError as e:  # pragma: no cover - exercised only without the extra
     raise ImportError("icee_bo.integrations.optuna needs Optuna: pip install 'icee-bo[optuna]'") from e
 
+from icee_bo.core.proposer import History
 from icee_bo.errors import InputError
 
 __all__ = ["ICEESampler", "POINT_ATTR"]
@@ -219,10 +220,10 @@ class ICEESampler(BaseSampler):
         hist = _points(complete, coords)
         y = sign * np.array([float(t.value) for t in complete])
         cand = self._candidates(coords, hist, y, rng)
-        U, index, pend, excluded = _pool(coords, hist, pending, failed, cand)
+        U, index, pend = _pool(coords, hist, pending, failed, cand)
         cat = np.array([c.categorical for c in coords])
         state = self.optimizer.prepare(U, cat) if cat.any() else self.optimizer.prepare(U)
-        i = int(self.optimizer.propose(state, index, y, excluded, 1, rng, pending=pend)[0])
+        i = int(self.optimizer.propose(state, History.of(index, y, len(U), pending=pend), 1, rng)[0])
         internal = {c.name: float(c.from_unit(U[i, j])) for j, c in enumerate(coords)}
         study._storage.set_trial_system_attr(trial._trial_id, POINT_ATTR, json.dumps(internal))
         return {c.name: c.external(internal[c.name]) for c in coords}
@@ -288,7 +289,7 @@ def _points(trials: list, coords) -> np.ndarray:
 
 def _pool(coords, hist, pending, failed, cand):
     """The candidate rows: history first, then pending, then new points (rounded to the distributions,
-    deduplicated, with history, pending and failed points removed). Returns ``(U, index, pending, excluded)``."""
+    deduplicated, with history, pending and failed points removed). Returns ``(U, index, pending)``."""
     def rounded(P):
         P = np.asarray(P, dtype=np.float64).reshape(-1, len(coords))
         return np.column_stack([c.to_unit(c.from_unit(P[:, j])) for j, c in enumerate(coords)]) if len(P) else P
@@ -301,6 +302,4 @@ def _pool(coords, hist, pending, failed, cand):
     if len(new) == 0:
         raise InputError("ICEESampler: every point of the search space has been tried or is running")
     U = np.concatenate([hist, pend, new])
-    excluded = np.zeros(len(U), bool)
-    excluded[: len(hist) + len(pend)] = True
-    return U, np.arange(len(hist)), np.arange(len(hist), len(hist) + len(pend)), excluded
+    return U, np.arange(len(hist)), np.arange(len(hist), len(hist) + len(pend))
