@@ -9,6 +9,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 import torch
@@ -18,7 +19,7 @@ from icee_bo.core.params import is_int
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import ICEEModel
 
-__all__ = ["CandidateScorer", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES",
+__all__ = ["CandidateScorer", "ScoringSettings", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES",
            "intra_op_threads", "auto_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
@@ -62,9 +63,18 @@ def intra_op_threads(threads: int | None):
 _is_int = is_int  # the package's one "an integer, not a bool" rule (icee_bo.core.params)
 
 
-def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> tuple:
-    """The one check of how a model scores candidates; returns ``(chunk, acquisition, threads,
-    shortlist)`` normalised (numpy integers become ``int``).
+class ScoringSettings(NamedTuple):
+    """How a model scores candidates, checked once by :func:`check_scoring_settings`."""
+
+    chunk: int
+    acquisition: str
+    threads: int | str | None
+    shortlist: int | str | None
+
+
+def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> ScoringSettings:
+    """The one check of how a model scores candidates; returns the settings normalised (numpy
+    integers become ``int``).
 
     Raises:
         InputError: ``chunk`` not a positive integer, an acquisition the model (``cfg``) lacks,
@@ -81,8 +91,8 @@ def check_scoring_settings(cfg, chunk, acquisition, threads, shortlist=None) -> 
         raise InputError(f"acquisition must be one of {cfg.acquisitions} for this model, got {acquisition!r}")
     if not (threads is None or threads == "auto" or (_is_int(threads) and threads >= 1)):
         raise InputError(f"threads must be a positive integer, 'auto' or None, got {threads!r}")
-    return (int(chunk), acquisition, threads if threads in (None, "auto") else int(threads),
-            shortlist if shortlist in (None, "auto") else int(shortlist))
+    return ScoringSettings(int(chunk), acquisition, threads if threads in (None, "auto") else int(threads),
+                           shortlist if shortlist in (None, "auto") else int(shortlist))
 
 
 def auto_shortlist(n: int) -> int | None:
@@ -119,8 +129,10 @@ class CandidateScorer:
 
     def __init__(self, model: ICEEModel, x: torch.Tensor, d: torch.Tensor | None = None, chunk: int = 16384,
                  acquisition: str = "pi", threads: int | str | None = None, cat: torch.Tensor | None = None,
-                 shortlist: int | None = None):
-        chunk, acquisition, threads, shortlist = check_scoring_settings(model.cfg, chunk, acquisition, threads, shortlist)
+                 shortlist: int | None = None, settings: ScoringSettings | None = None):
+        if settings is None:  # called directly: check here; an Optimizer passes the settings it checked
+            settings = check_scoring_settings(model.cfg, chunk, acquisition, threads, shortlist)
+        chunk, acquisition, threads, shortlist = settings
         self.model = model.eval() if model.training else model  # eval() walks every module: only when needed
         self.acquisition = acquisition
         p = next(model.parameters())

@@ -102,11 +102,13 @@ class Optimizer(MinimizeMixin):
         self.device = str(next(self.models[0].parameters()).device)
         self.acquisition = acquisition if model is None else \
             (self.models[0].cfg.acquisition if acquisition is None else acquisition)
-        for i, m in enumerate(self.models):  # every route's model takes these settings
+        self._settings = []  # checked once here, per route's model; prepare hands them on unchecked
+        for i, m in enumerate(self.models):
             cascade_ok = shortlist is None or m.cfg.screen or self.routes is None
-            self.chunk, _, self.threads, self.shortlist = check_scoring_settings(
-                m.cfg, chunk, self._acquisition(i), threads, shortlist if cascade_ok else None)
-        self.shortlist = shortlist if shortlist in (None, "auto") else self.shortlist
+            self._settings.append(check_scoring_settings(m.cfg, chunk, self._acquisition(i), threads,
+                                                         shortlist if cascade_ok else None))
+        self.chunk, self.threads = self._settings[0].chunk, self._settings[0].threads
+        self.shortlist = next((s.shortlist for s in self._settings if s.shortlist is not None), None)
         self.mode, self.batch = mode, batch
         self.d_max = max(m.cfg.d_max for m in self.models)
 
@@ -162,9 +164,8 @@ class Optimizer(MinimizeMixin):
         flags = None
         if cat is not None and model.cfg.categorical:
             flags = torch.as_tensor(np.asarray(cat, dtype=bool))
-        return CandidateScorer(model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0),
-                               chunk=self.chunk, acquisition=self._acquisition(i), threads=self.threads, cat=flags,
-                               shortlist=self.shortlist)
+        return CandidateScorer(model, torch.as_tensor(X, dtype=p.dtype, device=p.device).unsqueeze(0), cat=flags,
+                               settings=self._settings[i])
 
     def log_scores(self, state: CandidateScorer, index: np.ndarray, y: np.ndarray) -> torch.Tensor:
         """``(N,)`` log-scores of every candidate (``log p(a | c=1, H)`` up to a constant, or ``log EI``)."""
