@@ -47,8 +47,9 @@ def kind_of(X, cat=None) -> Kind:
     X = np.asarray(X)
     n, d = X.shape
     flags = np.zeros(d, bool) if cat is None else np.asarray(cat, dtype=bool)
-    limit = min(GRID_LEVELS, n // 2)
-    grid = any(len(np.unique(X[:, j])) <= limit for j in range(d) if not flags[j])
+    sample = X[:: max(1, n // 4096)]  # an evenly strided sample: levels show in 4,096 rows, and 10^6 rows stay cheap
+    limit = min(GRID_LEVELS, len(sample) // 2)
+    grid = any(len(np.unique(sample[:, j])) <= limit for j in range(d) if not flags[j])
     return Kind(d, bool(flags.any()), grid)
 
 
