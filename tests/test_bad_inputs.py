@@ -49,6 +49,18 @@ def _campaign_file(tmp, edit):
     return Campaign.load(tmp / "c.json", optimizer=RandomSearch())
 
 
+def _old_default(tmp):
+    from icee_bo.checkpoints import read_config
+
+    camp = Campaign(X, seed=0)  # the shipped default (routed)
+    camp.tell(0, 1.0)
+    camp.save(tmp / "c.json")
+    data = json.loads((tmp / "c.json").read_text())
+    data["settings"]["optimizer"]["model_sha256"] = read_config("v3")["weights_sha256"]  # saved when v3 was the default
+    (tmp / "c.json").write_text(json.dumps(data))
+    return Campaign.load(tmp / "c.json")
+
+
 def _other_encoding(tmp):
     from icee_bo.model import ICEEModel, ModelConfig
 
@@ -146,6 +158,7 @@ CASES = {
     "campaign-file-float-version": (lambda m, t: _campaign_file(t, lambda d: d.__setitem__("version", 3.0)),
                                     CampaignFileError),
     "campaign-file-other-encoding": (lambda m, t: _other_encoding(t), CampaignFileError),
+    "campaign-file-old-default": (lambda m, t: _old_default(t), CampaignFileError),
     "checkpoint-absurd-size": (lambda m, t: _ckpt(t, m, _cfg_edit("width", 2**20)), CheckpointError),
     "checkpoint-malformed-config": (lambda m, t: _ckpt(t, m, _cfg_edit("width", "wide")), CheckpointError),
     "checkpoint-tampered-weights": (lambda m, t: _ckpt(t, m, lambda p: (p / "model.safetensors").write_bytes(
