@@ -6,12 +6,13 @@ The public names are imported on first use (PEP 562), so ``import icee_bo`` and
 
 import importlib
 
-__all__ = ["Optimizer", "Campaign", "OptimizationResult", "EvaluationError", "ICEEModel", "ModelConfig", "load_model"]
+__all__ = ["Optimizer", "Campaign", "OptimizationResult", "EvaluationError", "ICEEModel", "ModelConfig", "load_model",
+           "History"]
 __version__ = "0.1.0"
 
 _WHERE = {"Campaign": "icee_bo.campaign", "load_model": "icee_bo.checkpoints", "ICEEModel": "icee_bo.model",
           "ModelConfig": "icee_bo.model", "EvaluationError": "icee_bo.errors", "OptimizationResult": "icee_bo.optimizer",
-          "Optimizer": "icee_bo.optimizer"}
+          "Optimizer": "icee_bo.optimizer", "History": "icee_bo.core.proposer"}
 
 
 def __getattr__(name: str):
