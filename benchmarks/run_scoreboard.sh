@@ -21,3 +21,4 @@ python benchmarks/scoreboard_compare.py v2-PI=models/v2:pi v2-EI=models/v2:ei v3
 python benchmarks/oracle_ratio.py > $S/oracle.md
 # through Optuna (issue 19): ICEESampler against TPESampler, GPSampler and RandomSampler
 python benchmarks/optuna_bench.py --out benchmarks/results/optuna --seeds 0 1 2 3 4 --budget 50 > benchmarks/results/optuna/table.md
+python benchmarks/scoreboard.py --full --suites hpobench --label "shipped default Optimizer()" > $S/full-default-hpobench.md
