@@ -87,19 +87,20 @@ class Table:
         self.levels = [np.unique(self.X[:, j]) for j in range(self.X.shape[1])]
         self.sorted = np.sort(self.values)
         self.row = {tuple(r): i for i, r in enumerate(self.X.tolist())}
+        # ordered columns whose levels are whole numbers are suggest_int, the others suggest_float
+        self.integer = [not self.cat[j] and bool(np.all(lv == np.rint(lv))) for j, lv in enumerate(self.levels)]
 
     def _suggest(self, trial, j: int):
         lv = self.levels[j]
         if self.cat[j]:
             return float(trial.suggest_categorical(f"c{j}", [float(v) for v in lv]))
-        if np.all(lv == np.rint(lv)):
+        if self.integer[j]:
             return float(trial.suggest_int(f"c{j}", int(lv[0]), int(lv[-1])))
         return trial.suggest_float(f"c{j}", float(lv[0]), float(lv[-1]))
 
     def first(self, seed: int) -> dict:
         i = int(np.random.default_rng([seed, 7]).integers(len(self.X)))
-        return {f"c{j}": (float(v) if (self.cat[j] or not np.all(self.levels[j] == np.rint(self.levels[j]))) else int(v))
-                for j, v in enumerate(self.X[i])}
+        return {f"c{j}": int(v) if self.integer[j] else float(v) for j, v in enumerate(self.X[i])}
 
     def snap(self, params: dict) -> int:
         key = tuple(float(lv[np.argmin(np.abs(lv - params[f"c{j}"]))]) for j, lv in enumerate(self.levels))

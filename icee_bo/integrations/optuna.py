@@ -210,7 +210,8 @@ class ICEESampler(BaseSampler):
             return {}
         coords = [_Coord(n, search_space[n]) for n in sorted(search_space)]
         # the relative space is the intersection over the completed trials, so they all hold it
-        if len(study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,))) < self.n_startup_trials:
+        # (the cached read: the snapshot below is the one storage round trip of a decision)
+        if len(study._get_trials(deepcopy=False, states=(TrialState.COMPLETE,), use_cache=True)) < self.n_startup_trials:
             return {}
         rng = np.random.default_rng([self.seed, trial.number]) if self.seed is not None else self._rng
         trials, pending = self._snapshot(study, trial, coords)
