@@ -76,7 +76,9 @@ class ModelConfig:
             which a monotone transform of ``y`` leaves unchanged) or ``"rank"`` (the four
             features computed from the normal scores of the ranks instead of ``z``: a function of
             the ranks only, so decisions are invariant to every increasing transform of ``y``,
-            as in Gaussian-copula BO).
+            as in Gaussian-copula BO) or ``"robust+rank"`` (``"z+rank"`` with the z-score replaced by
+            a clipped asinh of the median/MAD z-score, which one outlier cannot collapse;
+            :func:`icee_bo.value_features.robust_z`).
         categorical: the model reads a per-dimension categorical flag; along a flagged
             dimension the distance bias counts a mismatch of levels (0 or 1, as a continuous
             dimension's largest squared distance) instead of the squared coordinate difference,

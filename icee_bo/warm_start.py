@@ -32,6 +32,8 @@ def _feature_map(old: str, new: str) -> list[list[int]]:
         return [[0], [1], [2], [3]]
     if old == "z" and new == "z+rank":
         return [[0], [1], [2], [3], []]
+    if old == "z+rank" and new == "robust+rank":  # the robust z-score takes the z-score's weights
+        return [[0], [1], [2], [3], [4]]
     raise ConfigError(f"Cannot warm-start value features {new!r} from {old!r}")
 
 
