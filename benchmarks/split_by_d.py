@@ -1,0 +1,54 @@
+"""Ratios to GP-EI of committed scoreboard runs, split by the tasks' dimension.
+
+    python benchmarks/split_by_d.py --suite synthetic v2-PI=models/v2:pi default=default:default \
+        ctl=models/ablation/robust-ab-ctl:pi rob=models/ablation/robust-ab-rob:pi
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from icee_bo.benchmarks.runner import model_identity, read_records
+from icee_bo.benchmarks.scoreboard import icee_method
+
+ROOT = Path(__file__).resolve().parent / "results" / "scoreboard"
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--suite", default="synthetic")
+    p.add_argument("--budgets", type=int, nargs="+", default=[10, 25, 50])
+    p.add_argument("configs", nargs="+", help="label=MODEL:ACQUISITION (MODEL 'default': Optimizer(); ACQUISITION 'default': the model's)")
+    a = p.parse_args()
+    wanted = {}
+    for c in a.configs:
+        label, spec = c.split("=", 1)
+        model, acq = spec.rsplit(":", 1)
+        model = None if model == "default" else model
+        wanted[label] = (icee_method(None if acq == "default" else acq), model_identity(model))
+    runs: dict = {}
+    for r in read_records(ROOT / a.suite):
+        if r.get("status") != "ok":
+            continue
+        for label, (method, mid) in list(wanted.items()) + [("gp-ei", ("gp-ei", None))]:
+            if r["method"] == method and (mid is None or r.get("model") == mid):
+                runs.setdefault(label, {})[(r["task"], r["seed"])] = r
+    keys = set.intersection(*(set(v) for v in runs.values()))
+    print("| d | paired runs | " + " | ".join(f"{k} / GP-EI @ {'/'.join(map(str, a.budgets))}" for k in wanted) + " |")
+    print("|---|---|" + "---|" * len(wanted))
+    ds = sorted({runs["gp-ei"][k]["d"] for k in keys})
+    for lo, hi in [(d, d) for d in ds] + [(ds[0], ds[-1])]:
+        ks = [k for k in keys if lo <= runs["gp-ei"][k]["d"] <= hi]
+        floor = 0.5 / float(np.mean([runs["gp-ei"][k]["n"] for k in ks]))
+        cells = []
+        for label in wanted:
+            mean = lambda src, b: max(floor, float(np.mean([runs[src][k]["scale_free"][b - 1] for k in ks])))
+            cells.append(" / ".join(f"{mean(label, b) / mean('gp-ei', b):.2f}" for b in a.budgets))
+        print(f"| {lo if lo == hi else f'{lo}-{hi}'} | {len(ks)} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
