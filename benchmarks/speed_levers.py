@@ -1,0 +1,114 @@
+"""Speed levers of issue 20, each measured against the shipped default's exact path in one run.
+
+Prints a markdown table: the median of repeated decisions (or of repeated calls of one
+operation at the model's shapes), the lever's time, their ratio, and whether decisions agree.
+
+    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py > benchmarks/results/speed/levers.md
+
+Run it on a quiet machine (pause any background training).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from icee_bo import Optimizer
+from icee_bo.decision import intra_op_threads
+
+REPEATS = 60
+
+
+def _median_ms(f, repeats: int = REPEATS) -> float:
+    for _ in range(5):
+        f()
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        f()
+        ts.append(time.perf_counter() - t0)
+    return float(np.median(ts)) * 1e3
+
+
+def _decision(d: int, n: int = 1024, t: int = 50, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    X = rng.random((n, d))
+    y = np.sin(6 * X).sum(1)
+    index = torch.as_tensor(rng.choice(n, size=t, replace=False)).view(1, -1)
+    opt = Optimizer()
+    state = opt.prepare(X)
+    return state, index, torch.as_tensor(y[index.numpy()])
+
+
+def threads_rows() -> list[str]:
+    rows = []
+    for d in (2, 8):
+        state, index, yh = _decision(d)
+        base, choice = {}, {}
+        for k in (1, 2):
+            state.threads = k
+            base[k] = _median_ms(lambda: state.log_scores(index, yh))
+            choice[k] = int(state.log_scores(index, yh).argmax())
+        same = choice[1] == choice[2]
+        rows.append(f"| decision, d = {d}, N = 1,024, t = 50: 2 intra-op threads instead of 1 | {base[1]:.2f} | "
+                    f"{base[2]:.2f} | {base[1] / base[2]:.2f}x | {'yes' if same else 'no'} |")
+    return rows
+
+
+def compile_rows() -> list[str]:
+    state, index, yh = _decision(2)
+    state.threads = 1
+    eager = _median_ms(lambda: state.log_scores(index, yh))
+    ref = state.log_scores(index, yh)
+    m = state.model
+    enc, score = m.encode_history, m.score
+    try:
+        m.encode_history = torch.compile(enc, dynamic=True)
+        m.score = torch.compile(score, dynamic=True)
+        t0 = time.perf_counter()
+        state.log_scores(index, yh)
+        first = time.perf_counter() - t0
+        comp = _median_ms(lambda: state.log_scores(index, yh))
+        out = state.log_scores(index, yh)
+    finally:
+        m.encode_history, m.score = enc, score
+    same = int(out.argmax()) == int(ref.argmax())
+    return [f"| decision, d = 2: `torch.compile` (inductor, dynamic shapes) of the history encoder and the "
+            f"candidate path; first call {first:.0f} s | {eager:.2f} | {comp:.2f} | {eager / comp:.2f}x | "
+            f"{'yes' if same else 'no'} (max score change {float((out - ref).abs().max()):.1e}) |"]
+
+
+def op_rows() -> list[str]:
+    rows = []
+    q, k, v = torch.randn(1, 4, 1024, 20), torch.randn(1, 4, 51, 20), torch.randn(1, 4, 51, 16)
+    with intra_op_threads(1), torch.inference_mode():
+        eager = _median_ms(lambda: torch.softmax(q @ k.transpose(-1, -2), -1) @ v, 200)
+        sdpa = _median_ms(lambda: F.scaled_dot_product_attention(q, k, v, scale=1.0), 200)
+        rows.append(f"| attention at the candidate path's shapes (4 heads, 1,024 queries, 51 keys): "
+                    f"`F.scaled_dot_product_attention` instead of softmax and two products | {eager:.3f} | {sdpa:.3f} | "
+                    f"{eager / sdpa:.2f}x | exact |")
+        x, w, b = torch.randn(1024, 64), torch.randn(128, 64), torch.randn(128)
+        xb, wb, bb = x.bfloat16(), w.bfloat16(), b.bfloat16()
+        fp32 = _median_ms(lambda: F.linear(x, w, b), 200)
+        bf16 = _median_ms(lambda: F.linear(xb, wb, bb), 200)
+        cast = _median_ms(lambda: F.linear(x.bfloat16(), wb, bb).float(), 200)
+        rows.append(f"| the candidate MLP's first layer (1,024 x 64 -> 128) in bf16 on AMX, inputs already bf16 | "
+                    f"{fp32:.3f} | {bf16:.3f} | {fp32 / bf16:.2f}x | - |")
+        rows.append(f"| the same with the fp32 -> bf16 -> fp32 casts an fp32 residual stream needs | {fp32:.3f} | "
+                    f"{cast:.3f} | {fp32 / cast:.2f}x | - |")
+    return rows
+
+
+def main() -> None:
+    torch.manual_seed(0)
+    print("| lever | baseline ms | with the lever ms | speed-up | same decision |")
+    print("|---|---|---|---|---|")
+    for row in threads_rows() + op_rows() + compile_rows():
+        print(row, flush=True)
+
+
+if __name__ == "__main__":
+    main()
