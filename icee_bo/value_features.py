@@ -13,7 +13,7 @@ import torch
 
 from icee_bo.values import standardize
 
-__all__ = ["VALUE_FEATURES", "N_HIST_FEATURES", "history_features"]
+__all__ = ["VALUE_FEATURES", "N_HIST_FEATURES", "ROBUST_CLIP", "history_features", "robust_z"]
 
 VALUE_FEATURES = ("z", "z+rank", "rank", "robust+rank")
 # "z": z, z - z_min, is_best, log(1 + t); "z+rank": also the normal score of the rank;
@@ -26,11 +26,11 @@ ROBUST_CLIP = 6.0  # asinh(r) beyond +-6 (|r| > ~200) is clipped: the rank featu
 def robust_z(y: torch.Tensor, valid: torch.Tensor) -> torch.Tensor:
     """``asinh((y - median) / (1.4826 MAD))`` of each row's valid values, float64 (0 where invalid).
 
-    Median and MAD move with ``y -> a y + b`` (``a > 0``), so the feature does not; unlike the
-    z-score, one outlier (a 1e300 penalty) neither shrinks the other values to one float nor
-    dominates the scale, and asinh (clipped at :data:`ROBUST_CLIP`) keeps its own feature moderate. When more than half
-    the values tie (MAD 0) the scale is the mean absolute deviation from the median (x1.2533, so
-    both estimate a normal's standard deviation); a constant row gives 0.
+    Median and MAD move with ``y -> a y + b`` (``a > 0``), so the feature does not. Unlike the
+    z-score, one outlier (a 1e300 penalty) neither shrinks the other values to one float nor sets
+    the scale, and asinh, clipped at :data:`ROBUST_CLIP`, keeps the outlier's own feature moderate.
+    When more than half the values tie (MAD 0) the scale is the mean absolute deviation from the
+    median (x1.2533, so both estimate a normal's standard deviation); a constant row gives 0.
     """
     y64 = torch.where(valid, y.to(torch.float64), 0.0)
     big = y64.abs().amax(1, keepdim=True)
@@ -63,7 +63,8 @@ def history_features(y: torch.Tensor, valid: torch.Tensor, kind: str = "z") -> t
 
     Returns:
         ``(S, T, 4 or 5)`` float32 features: z, z - min z, 1[y == min y], log(1 + t)[, rank score]
-        (``"rank"``: the normal score in place of z in the first three).
+        (``"rank"``: the normal score in place of z in the first three; ``"robust+rank"``:
+        :func:`robust_z` in place of z).
     """
     z64 = robust_z(y, valid) if kind == "robust+rank" else standardize(y, valid)[0]
     key = torch.where(valid, y.to(torch.float64), math.inf)  # raw values: ranks and the best flag
