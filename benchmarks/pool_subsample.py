@@ -22,6 +22,7 @@ import torch
 
 from icee_bo import Optimizer
 from icee_bo.benchmarks.runner import initial_indices, read_records, regret_curves
+from icee_bo.benchmarks.scoreboard import floored_ratio
 from icee_bo.benchmarks.suites import make_task
 from icee_bo.routing import default_identity
 
@@ -79,14 +80,15 @@ def table(k: int) -> str:
             if r.get("status") == "ok" and (r["method"] in ("gp-ei", "tpe") or (r["method"] == "icee-greedy" and r.get("model") == ident)):
                 base[(r["method"], r["task"], r["seed"])] = r["scale_free"]
         runs = [r for r in runs if all((m, r["task"], r["seed"]) in base for m in ("icee-greedy", "gp-ei", "tpe"))]
-        floor = 0.5 / float(np.mean([r["n"] for r in runs]))
+        n = float(np.mean([r["n"] for r in runs]))
         budgets = [b for b in (10, 25, 50, 100) if b <= len(runs[0]["scale_free"])]
-        mean = lambda src, b: max(floor, float(np.mean([src(r)[b - 1] for r in runs])))
+        mean = lambda src, b: float(np.mean([src(r)[b - 1] for r in runs]))
         cols = {name: [] for name in ("ref", "sub_gp", "ref_gp", "sub_tpe", "ref_tpe")}
         for b in budgets:
             sub = mean(lambda r: r["scale_free"], b)
             ref, gp, tpe = (mean(lambda r, m=m: base[(m, r["task"], r["seed"])], b) for m in ("icee-greedy", "gp-ei", "tpe"))
-            for name, v in zip(cols, (sub / ref, sub / gp, ref / gp, sub / tpe, ref / tpe)):
+            pairs = ((sub, ref), (sub, gp), (ref, gp), (sub, tpe), (ref, tpe))
+            for name, v in zip(cols, (floored_ratio(a, b, n) for a, b in pairs)):
                 cols[name].append(f"{v:.2f}")
         lines.append(f"| {suite} | {len(runs)} | {'/'.join(map(str, budgets))} | " + " | ".join(" / ".join(v) for v in cols.values()) + " |")
     return "\n".join(lines)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks.runner import model_identity, read_records
-from icee_bo.benchmarks.scoreboard import icee_method
+from icee_bo.benchmarks.scoreboard import floored_ratio, icee_method
 
 ROOT = Path(__file__).resolve().parent / "results" / "scoreboard"
 
@@ -42,11 +42,11 @@ def main() -> None:
     ds = sorted({runs["gp-ei"][k]["d"] for k in keys})
     for lo, hi in [(d, d) for d in ds] + [(ds[0], ds[-1])]:
         ks = [k for k in keys if lo <= runs["gp-ei"][k]["d"] <= hi]
-        floor = 0.5 / float(np.mean([runs["gp-ei"][k]["n"] for k in ks]))
+        n = float(np.mean([runs["gp-ei"][k]["n"] for k in ks]))
         cells = []
         for label in wanted:
-            mean = lambda src, b: max(floor, float(np.mean([runs[src][k]["scale_free"][b - 1] for k in ks])))
-            cells.append(" / ".join(f"{mean(label, b) / mean('gp-ei', b):.2f}" for b in a.budgets))
+            mean = lambda src, b: float(np.mean([runs[src][k]["scale_free"][b - 1] for k in ks]))
+            cells.append(" / ".join(f"{floored_ratio(mean(label, b), mean('gp-ei', b), n):.2f}" for b in a.budgets))
         print(f"| {lo if lo == hi else f'{lo}-{hi}'} | {len(ks)} | " + " | ".join(cells) + " |")
 
 

@@ -55,9 +55,9 @@ def test_tpe_batch_and_pending_are_distinct_and_free():
 
 
 def test_floored_ratio():
-    assert sb._floored_ratio(0.0, 0.0, 100) == 1.0
-    assert sb._floored_ratio(0.02, 0.01, 100) == pytest.approx(2.0)
-    assert sb._floored_ratio(0.0, 0.05, 100) == pytest.approx(0.005 / 0.05)
+    assert sb.floored_ratio(0.0, 0.0, 100) == 1.0
+    assert sb.floored_ratio(0.02, 0.01, 100) == pytest.approx(2.0)
+    assert sb.floored_ratio(0.0, 0.05, 100) == pytest.approx(0.005 / 0.05)
 
 
 def _rec(method, task, seed, frac, model=None):

@@ -25,7 +25,7 @@ from icee_bo.benchmarks.runner import RUN_FILES, model_identity, read_records, r
 from icee_bo.benchmarks.suites import build_tasks
 from icee_bo.errors import InputError
 
-__all__ = ["SCOREBOARD", "ScoreSuite", "run_scoreboard", "scoreboard_table", "PEERS"]
+__all__ = ["SCOREBOARD", "ScoreSuite", "run_scoreboard", "scoreboard_table", "floored_ratio", "PEERS"]
 
 PEERS = ("gp-ei", "tpe", "random")
 
@@ -136,7 +136,8 @@ def _paired(recs: list[dict], methods: list[str], model_id: str | None, icee: st
     return {k: v for k, v in by.items() if len(v) == len(methods)}
 
 
-def _floored_ratio(a: float, b: float, n: float) -> float:
+def floored_ratio(a: float, b: float, n: float) -> float:
+    """``a / b`` with each floored at half a candidate of ``n`` (two methods that both found the optimum read 1.0)."""
     floor = 0.5 / n
     return max(a, floor) / max(b, floor)
 
@@ -167,7 +168,7 @@ def scoreboard_table(root: str | Path, model: str | None, acquisition: str | Non
                      for b in budgets] for m in [icee, *PEERS]}
         cells = {}
         for p in PEERS:
-            cells[p] = [_floored_ratio(a, b, n) for a, b in zip(means[icee], means[p])]
+            cells[p] = [floored_ratio(a, b, n) for a, b in zip(means[icee], means[p])]
             ratios[p] += [(e.name, b, r) for b, r in zip(budgets, cells[p])]
         f = lambda v: " / ".join(f"{x:.4f}" for x in v)
         g = lambda v: " / ".join(f"{x:.2f}" for x in v)
