@@ -40,6 +40,7 @@ class TrainConfig:
         targets: dense labels ``"sampled"`` (the outcome) or ``"exact"`` (its exact posterior
             expectation under the task's true hyperparameters where known; see :mod:`icee_bo.data`).
         ei_weight: weight of the EI head's loss (models with ``ei_head``).
+        pred_weight: weight of the predictive head's cross-entropy (models with ``predictive_bars``).
         steps: optimiser steps.
         batch_size: tasks per step.
         prefixes: history lengths sampled per task per step.
@@ -73,6 +74,7 @@ class TrainConfig:
     weighting: str = "importance"
     targets: str = "sampled"
     ei_weight: float = 1.0
+    pred_weight: float = 1.0
     steps: int = 20000
     batch_size: int = 32
     prefixes: int = 4
@@ -106,8 +108,9 @@ class TrainConfig:
             raise ConfigError(f"warmup ({self.warmup}) must not exceed steps ({self.steps})")
         if self.targets not in TARGETS:
             raise ConfigError(f"targets must be one of {TARGETS}, got {self.targets!r}")
-        if not (math.isfinite(self.ei_weight) and self.ei_weight >= 0):
-            raise ConfigError(f"ei_weight must be a finite number >= 0, got {self.ei_weight}")
+        for name in ("ei_weight", "pred_weight"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"{name} must be a finite number >= 0, got {getattr(self, name)}")
         if self.val_budget > self.val_n:
             raise ConfigError(f"val_budget ({self.val_budget}) must be <= val_n ({self.val_n})")
         if self.weighting not in WEIGHTINGS:

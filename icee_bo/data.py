@@ -18,6 +18,9 @@ Dense targets, per query candidate ``a`` of a history ``H`` with incumbent ``y*`
   ``EI(a | H, θ)``) in units of the history's standard deviation
   (:func:`icee_bo.model.value_scale`), the EI head's target; ``imp_weight`` per sequence
   ``s^2 / (s^2 + var_pool)`` keeps short histories (tiny ``s``) from dominating the loss.
+* ``pred_mean``, ``pred_std``: the predictive head's target (:mod:`icee_bo.bar_distribution`), the
+  distribution of the observed ``u(a) = (y(a) - y*) / s``: the exact posterior predictive's mean and
+  standard deviation in those units where the labels are exact, else the sampled ``u(a)`` and 0.
 """
 
 from __future__ import annotations
@@ -48,7 +51,8 @@ class Batch:
         d: ``(S,)``; xq: ``(S, Q, D)`` query candidates; q_valid: ``(S, Q)``;
         target: ``(S, Q)`` dense PI labels; improvement: ``(S, Q)`` dense EI labels and
         imp_weight: ``(S,)`` their per-sequence weight; exact: ``(S,)`` bool, True where the
-        labels are exact posterior expectations (dense objective); action: ``(S,)``
+        labels are exact posterior expectations (dense objective); pred_mean, pred_std: ``(S, Q)``
+        the predictive head's normal target (std 0: a sampled value); action: ``(S,)``
         position in the queries of the action taken (sparse; queries are then all
         candidates); c: ``(S,)`` its return-to-go; weight: ``(S,)`` its importance weight;
         cat: ``(S, D)`` bool categorical dimensions, or None when there are none.
@@ -64,6 +68,8 @@ class Batch:
     improvement: torch.Tensor | None = None
     imp_weight: torch.Tensor | None = None
     exact: torch.Tensor | None = None
+    pred_mean: torch.Tensor | None = None
+    pred_std: torch.Tensor | None = None
     action: torch.Tensor | None = None
     c: torch.Tensor | None = None
     weight: torch.Tensor | None = None
@@ -86,8 +92,8 @@ def data_generator(seed: int, step: int) -> torch.Generator:
 
 def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq: torch.Tensor, xh: torch.Tensor,
                   yh: torch.Tensor, valid: torch.Tensor, incumbent: torch.Tensor, exact: bool) -> tuple[torch.Tensor, ...]:
-    """PI and EI labels of the queries ``qi`` ``(B, P, Q)`` (histories ``hist_idx`` ``(B, P, T)``);
-    see the module docstring."""
+    """PI, EI and predictive labels of the queries ``qi`` ``(B, P, Q)`` (histories ``hist_idx``
+    ``(B, P, T)``); see the module docstring."""
     B, P, Q = qi.shape
     S = B * P
     y_q = tasks.y.unsqueeze(1).expand(B, P, -1).gather(-1, qi).reshape(S, Q).double()
@@ -107,14 +113,17 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
         pi, ei = exact_expected_improvement(mean, var, inc)
         use = rep(tasks.exact).unsqueeze(1)
         target, gain = torch.where(use, pi, target), torch.where(use, ei, gain)
+        centre, spread = torch.where(use, mean, y_q), torch.where(use, var.sqrt(), 0.0)
         exact_rows = use.squeeze(1)
     else:
+        centre, spread = y_q, torch.zeros_like(y_q)
         exact_rows = torch.zeros(S, dtype=torch.bool)
     scale = value_scale(yh, valid)  # (S, 1) float64
+    pred_mean, pred_std = (centre - inc.unsqueeze(1)) / scale, spread / scale
     pool_var = tasks.y.double().var(1).clamp_min(1e-12)  # (B,)
     pool_var = pool_var.unsqueeze(1).expand(B, P).reshape(S, 1)
     imp_weight = (scale.square() / (scale.square() + pool_var)).squeeze(1)
-    return target.float(), (gain / scale).float(), imp_weight.float(), exact_rows
+    return target.float(), (gain / scale).float(), imp_weight.float(), exact_rows, pred_mean.float(), pred_std.float()
 
 
 def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
@@ -155,7 +164,7 @@ def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
         batch.q_valid = (keys.gather(-1, qi) < 2.0).reshape(S, Q)
         # (B, N, D) -> (B, P, N, D) -> the queries' rows (B, P, Q, D) -> (S, Q, D)
         batch.xq = tasks.x.unsqueeze(1).expand(B, P, N, D).gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
-        batch.target, batch.improvement, batch.imp_weight, batch.exact = _dense_labels(
+        batch.target, batch.improvement, batch.imp_weight, batch.exact, batch.pred_mean, batch.pred_std = _dense_labels(
             tasks, qi, hist.unsqueeze(1).expand(B, P, T), batch.xq, batch.xh, batch.yh, batch.valid, incumbent,
             cfg.targets == "exact")
     else:

@@ -167,6 +167,16 @@ class CandidateScorer:
             self.c = model.screen_features(self.q, self.x, self.d, self.cat) if self.cascade else None
 
     @property
+    def _screen_acquisition(self) -> str:
+        """What the first stage shortlists by: the acquisition, or for a predictive rule (the first
+        stage has no bar distribution) the policy head it approximates: EI for ``"pred-ei"`` where
+        the model has an EI head, else PI."""
+        a = self.acquisition
+        if a.startswith("pred-"):
+            return "ei" if a == "pred-ei" and self.model.cfg.ei_head else "pi"
+        return a
+
+    @property
     def n(self) -> int:
         return self.x.shape[1]
 
@@ -194,7 +204,7 @@ class CandidateScorer:
         for s in range(0, self.n, step):
             sl = slice(s, s + step)
             logits = m.score_screen((q_aug[:, :, sl], c1[:, sl]), self.x[:, sl], memory, key_mask, xh, self.d, self.cat, y)
-            out[:, sl] = m.log_policy(logits, self.acquisition)
+            out[:, sl] = m.log_policy(logits, self._screen_acquisition)
         return out
 
     def first_stage_log_scores(self, index: torch.Tensor, y: torch.Tensor) -> torch.Tensor:

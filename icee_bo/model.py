@@ -43,6 +43,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from icee_bo import bar_distribution as bars
 from icee_bo.attention import Block, mismatch, positions
 from icee_bo.errors import ConfigError
 from icee_bo.first_stage import Screen
@@ -50,10 +51,12 @@ from icee_bo.value_features import N_HIST_FEATURES, VALUE_FEATURES, history_feat
 from icee_bo.values import standardize, value_scale
 
 __all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value_scale", "SCORE_RULES",
-           "VALUE_FEATURES", "ACQUISITIONS"]
+           "VALUE_FEATURES", "ACQUISITIONS", "PREDICTIVE_ACQUISITIONS", "RANK_ONLY"]
 
 SCORE_RULES = ("logsigmoid", "logit")
 ACQUISITIONS = ("pi", "ei")
+PREDICTIVE_ACQUISITIONS = ("pred-pi", "pred-ei", "pred-ucb")  # read from the bar distribution
+RANK_ONLY = ("pred-ucb",)  # scores that are not log-probabilities: greedy decisions only
 EI_OUTPUTS = ("softplus", "log")  # what the model's scores rank by: probability or expected improvement
 
 
@@ -95,8 +98,12 @@ class ModelConfig:
             squared error on the improvement) or ``"log"`` (``EI = exp(o)``: ``o`` is log EI,
             trained by squared log error on exact-posterior EI where known, which keeps the
             ranking of the small EIs of late histories accurate).
-        acquisition: the rule the optimiser uses by default, one of :data:`ACQUISITIONS`
-            (``"ei"`` needs ``ei_head``).
+        predictive_bars: ``K > 0``: the model also outputs a predictive distribution of each
+            candidate's observed value, ``K`` logits of a bar distribution
+            (:mod:`icee_bo.bar_distribution`), trained by its log-likelihood, and can rank by the
+            PI, EI or lower quantile read from it (:data:`PREDICTIVE_ACQUISITIONS`); 0: none.
+        acquisition: the rule the optimiser uses by default, one of :attr:`acquisitions`
+            (``"ei"`` needs ``ei_head``, the ``"pred-*"`` rules ``predictive_bars``).
     """
 
     d_max: int = 8
@@ -110,6 +117,7 @@ class ModelConfig:
     ei_head: bool = False
     ei_output: str = "softplus"
     acquisition: str = "pi"
+    predictive_bars: int = 0
     categorical: bool = False
     screen: bool = False
     screen_heads: int = 4
@@ -120,6 +128,8 @@ class ModelConfig:
             raise ConfigError(f"width must be divisible by heads, got {self.width=}, {self.heads=}")
         if self.score_rule not in SCORE_RULES:
             raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
+        if self.predictive_bars < 0 or self.predictive_bars == 1:
+            raise ConfigError(f"predictive_bars must be 0 (none) or at least 2, got {self.predictive_bars}")
         if self.screen_keys < 0:
             raise ConfigError(f"screen_keys must be >= 0, got {self.screen_keys}")
         for name in ("d_max", "width", "heads", "history_layers", "candidate_layers", "mlp_ratio", "screen_heads"):
@@ -137,11 +147,14 @@ class ModelConfig:
     @property
     def acquisitions(self) -> tuple[str, ...]:
         """The rules this model can rank candidates by."""
-        return ACQUISITIONS if self.ei_head else ("pi",)
+        own = ACQUISITIONS if self.ei_head else ("pi",)
+        return own + (PREDICTIVE_ACQUISITIONS if self.predictive_bars else ())
 
 
 class Outputs(NamedTuple):
-    """:meth:`ICEEModel.forward`'s outputs, each ``(S, Q, 2)`` or None where not computed."""
+    """:meth:`ICEEModel.forward`'s outputs or None where not computed: ``full`` ``(S, Q, 2 + K)``
+    (``K = cfg.predictive_bars``: the bar logits follow the two policy outputs), ``first_stage``
+    ``(S, Q, 2)``."""
 
     full: torch.Tensor | None
     first_stage: torch.Tensor | None
@@ -167,6 +180,9 @@ class ICEEModel(nn.Module):
         self.cand_blocks = nn.ModuleList(Block(w, cfg.heads, cfg.mlp_ratio * w) for _ in range(cfg.candidate_layers))
         self.ln_out = nn.LayerNorm(w)
         self.head = nn.Linear(w, 2)
+        self.bar_head = nn.Linear(w, cfg.predictive_bars) if cfg.predictive_bars else None
+        if self.bar_head is not None:
+            self.register_buffer("bar_borders", bars.bar_borders(cfg.predictive_bars).float(), persistent=False)
         self.screen = Screen(w, heads=cfg.screen_heads) if cfg.screen else None
 
     def forward(self, batch, full: bool = True, first_stage: bool | None = None, frozen: bool = False) -> "Outputs":
@@ -188,8 +204,8 @@ class ICEEModel(nn.Module):
                 the first stage trains).
 
         Returns:
-            :class:`Outputs`: ``full`` and ``first_stage``, each ``(S, Q, 2)`` (read by
-            :meth:`log_policy`) or None where not computed.
+            :class:`Outputs`: ``full`` ``(S, Q, 2 + cfg.predictive_bars)`` and ``first_stage``
+            ``(S, Q, 2)`` (both read by :meth:`log_policy`), or None where not computed.
         """
         b = batch
         with torch.no_grad() if frozen else contextlib.nullcontext():
@@ -265,13 +281,17 @@ class ICEEModel(nn.Module):
             memory, key_mask: from :meth:`encode_history`; xh: ``(S, T, d_max)``; d: ``(S,)``.
 
         Returns:
-            ``(S, Q, 2)`` logits for ``c = 1`` and ``c = 0``.
+            ``(S, Q, 2)`` logits for ``c = 1`` and ``c = 0``, followed (``cfg.predictive_bars = K``)
+            by the ``K`` bar logits: ``(S, Q, 2 + K)``.
         """
         uc, uh = positions(xc, d, cat), positions(xh, d, cat)
         mm = mismatch(xc, xh, d, cat)
         for blk in self.cand_blocks:
             q = blk(q, memory, uc, uh, key_mask, mm)
-        return self.head(self.ln_out(q))
+        h = self.ln_out(q)
+        if self.bar_head is None:
+            return self.head(h)
+        return torch.cat([self.head(h), self.bar_head(h)], dim=-1)
 
     def screen_features(self, q: torch.Tensor, xc: torch.Tensor, d: torch.Tensor,
                         cat: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
@@ -315,14 +335,29 @@ class ICEEModel(nn.Module):
 
         ``"pi"``: ``log p(a | c=1, H)`` up to an additive constant (the ICEE policy, ∝ PI).
         ``"ei"``: ``log EI(a | H)`` (units of :func:`value_scale`), from the EI head.
+        ``"pred-pi"``, ``"pred-ei"``: log PI and log EI read from the predictive bar distribution;
+        ``"pred-ucb"``: minus its :data:`~icee_bo.bar_distribution.UCB_QUANTILE` quantile (an optimistic
+        value; for ranking, not for sampling).
 
         Args:
-            logits: ``(..., 2)``.
+            logits: ``(..., 2)``, or ``(..., 2 + K)`` for the ``"pred-*"`` rules.
             acquisition: one of :attr:`ModelConfig.acquisitions`.
 
         Returns:
             ``(...)``.
         """
+        if acquisition in PREDICTIVE_ACQUISITIONS:
+            if self.bar_head is None:
+                raise ConfigError(f"This model has no predictive head; its acquisitions are {self.cfg.acquisitions}")
+            if logits.shape[-1] != 2 + self.cfg.predictive_bars:
+                raise ConfigError(f"{acquisition!r} needs the full model's outputs (2 + {self.cfg.predictive_bars}), "
+                                  f"got {logits.shape[-1]}")
+            bar = logits[..., 2:]
+            if acquisition == "pred-pi":
+                return bars.log_probability_of_improvement(bar, self.bar_borders)
+            if acquisition == "pred-ei":
+                return bars.log_expected_improvement(bar, self.bar_borders)
+            return -bars.quantile(bar, self.bar_borders)
         if acquisition == "ei":
             if not self.cfg.ei_head:
                 raise ConfigError(f"This model has no EI head; its acquisitions are {self.cfg.acquisitions}")

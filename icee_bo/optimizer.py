@@ -17,7 +17,7 @@ from icee_bo.core.minimize import MinimizeMixin, OptimizationResult, run_minimiz
 from icee_bo.core.proposer import Proposer
 from icee_bo.decision import MODES, CandidateScorer, check_scoring_settings, choose, fantasy_history
 from icee_bo.errors import CallbackError, EvaluationError, InputError, OptimizationInterrupted
-from icee_bo.model import ICEEModel
+from icee_bo.model import RANK_ONLY, ICEEModel
 from icee_bo.routing import ROUTES, kind_of, route_for, routed_digest
 
 __all__ = ["Proposer", "OptimizationResult", "EvaluationError", "CallbackError", "OptimizationInterrupted",
@@ -107,6 +107,9 @@ class Optimizer(MinimizeMixin):
             cascade_ok = shortlist is None or m.cfg.screen or self.routes is None
             self._settings.append(check_scoring_settings(m.cfg, chunk, self._acquisition(i), threads,
                                                          shortlist if cascade_ok else None))
+        if mode == "sample" and self.acquisition in RANK_ONLY:
+            raise InputError(f"acquisition {self.acquisition!r} is a value to rank by, not a log-probability: "
+                             f"use mode='greedy'")
         self.chunk, self.threads = self._settings[0].chunk, self._settings[0].threads
         self.shortlist = next((s.shortlist for s in self._settings if s.shortlist is not None), None)
         self.mode, self.batch = mode, batch

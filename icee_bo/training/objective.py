@@ -12,6 +12,7 @@ import math
 import torch
 import torch.nn.functional as F
 
+from icee_bo import bar_distribution as bars
 from icee_bo.config import TrainConfig
 from icee_bo.data import Batch
 from icee_bo.model import ICEEModel
@@ -36,6 +37,10 @@ def _dense_loss(model: ICEEModel, logits: torch.Tensor, batch: Batch, cfg: Train
             log_err = F.smooth_l1_loss(logits[..., 1], log_t, reduction="none", beta=1.0)
             err = torch.where(batch.exact.unsqueeze(1), log_err, err)
         loss = loss + cfg.ei_weight * (err * batch.q_valid).sum() / (denom * Q)
+    if logits.shape[-1] > 2:  # the full model's predictive bar distribution: its log-likelihood
+        target = bars.bin_probabilities(batch.pred_mean, batch.pred_std, model.bar_borders)
+        ce = bars.cross_entropy(logits[..., 2:], target)
+        loss = loss + cfg.pred_weight * (ce * batch.q_valid).sum() / (denom * Q)
     return loss
 
 
