@@ -16,12 +16,13 @@ import json
 import sys
 
 from icee_bo.benchmarks.scoreboard import SCOREBOARD, run_scoreboard, scoreboard_table
+from icee_bo.model import ACQUISITIONS, PREDICTIVE_ACQUISITIONS
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--model", default=None, help="ICEE checkpoint folder (default: the shipped default Optimizer())")
-    p.add_argument("--acquisition", default=None, choices=["pi", "ei"], help="default: the model's own")
+    p.add_argument("--acquisition", default=None, choices=ACQUISITIONS + PREDICTIVE_ACQUISITIONS, help="default: the model's own")
     p.add_argument("--full", action="store_true", help="every seed and task (default: the quick form)")
     p.add_argument("--suites", nargs="+", default=None, help=f"subset of {[e.name for e in SCOREBOARD]}")
     p.add_argument("--root", default="benchmarks/results/scoreboard")

@@ -36,7 +36,7 @@ def make_method(name: str, model: str | None = None, task=None):
     """A proposer by name (:data:`icee_bo.core.registry.METHODS`).
 
     ``icee-<mode>`` uses the model's default acquisition and candidate path, ``icee-<mode>-<pi|ei>``
-    a given acquisition, ``icee-greedy-fast`` the cascade (``shortlist="auto"``) and
+    a given acquisition (``icee-greedy-pred-<pi|ei|ucb>``: one read from a predictive head), ``icee-greedy-fast`` the cascade (``shortlist="auto"``) and
     ``icee-greedy-exact`` the full model on every candidate (``shortlist=None``); ``tpe`` is Optuna's
     TPE snapped to the candidates (:mod:`icee_bo.baselines.tpe`);
     ``model`` is an ICEE checkpoint folder (default: the shipped model). ``oracle-*`` need a
