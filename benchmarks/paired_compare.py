@@ -20,21 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
-from icee_bo.benchmarks.runner import model_identity, read_records
-from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method
+from icee_bo.benchmarks.runner import model_identity
+from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, paired_runs, suite_records
 
 
 def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool) -> dict:
     """(task, seed) -> (N, scale-free regret curve) of one configuration's finished runs."""
-    method, mid = icee_method(acq), model_identity(model)
-    seeds = set(entry.quick_seeds if quick else entry.seeds)
-    specs = entry.specs(quick) if entry.quick_count else None
-    out = {}
-    for r in read_records(root / entry.name):
-        if (r.get("status") == "ok" and r["method"] == method and r.get("model") == mid and r["seed"] in seeds
-                and (specs is None or r["spec"] in specs)):
-            out[(r["task"], r["seed"])] = (r["n"], r["scale_free"])
-    return out
+    method = icee_method(acq)
+    pairs = paired_runs(suite_records(root, entry, quick), [method], model_identity(model), method)
+    return {k: (v[method]["n"], v[method]["scale_free"]) for k, v in pairs.items()}
 
 
 def main(argv=None) -> int:

@@ -11,15 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from icee_bo.benchmarks.runner import model_identity, read_records
-from icee_bo.benchmarks.scoreboard import floored_ratio, icee_method
+from icee_bo.benchmarks.runner import model_identity
+from icee_bo.benchmarks.scoreboard import SCOREBOARD, floored_ratio, icee_method, paired_runs, suite_records
 
 ROOT = Path(__file__).resolve().parent / "results" / "scoreboard"
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--suite", default="synthetic")
+    p.add_argument("--suite", default="synthetic", help="a scoreboard suite; its full form's runs")
     p.add_argument("--budgets", type=int, nargs="+", default=[10, 25, 50])
     p.add_argument("configs", nargs="+", help="label=MODEL:ACQUISITION (MODEL 'default': Optimizer(); ACQUISITION 'default': the model's)")
     a = p.parse_args()
@@ -29,13 +29,13 @@ def main() -> None:
         model, acq = spec.rsplit(":", 1)
         model = None if model == "default" else model
         wanted[label] = (icee_method(None if acq == "default" else acq), model_identity(model))
+    entry = next(e for e in SCOREBOARD if e.name == a.suite)
+    recs = suite_records(ROOT, entry, quick=False)
     runs: dict = {}
-    for r in read_records(ROOT / a.suite):
-        if r.get("status") != "ok":
-            continue
-        for label, (method, mid) in list(wanted.items()) + [("gp-ei", ("gp-ei", None))]:
-            if r["method"] == method and (mid is None or r.get("model") == mid):
-                runs.setdefault(label, {})[(r["task"], r["seed"])] = r
+    for label, (method, mid) in wanted.items():
+        for k, v in paired_runs(recs, [method, "gp-ei"], mid, method).items():
+            runs.setdefault(label, {})[k] = v[method]
+            runs.setdefault("gp-ei", {})[k] = v["gp-ei"]
     keys = set.intersection(*(set(v) for v in runs.values()))
     print("| d | paired runs | " + " | ".join(f"{k} / GP-EI @ {'/'.join(map(str, a.budgets))}" for k in wanted) + " |")
     print("|---|---|" + "---|" * len(wanted))

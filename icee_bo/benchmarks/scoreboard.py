@@ -25,7 +25,8 @@ from icee_bo.benchmarks.runner import RUN_FILES, model_identity, read_records, r
 from icee_bo.benchmarks.suites import build_tasks
 from icee_bo.errors import InputError
 
-__all__ = ["SCOREBOARD", "ScoreSuite", "run_scoreboard", "scoreboard_table", "floored_ratio", "PEERS"]
+__all__ = ["SCOREBOARD", "ScoreSuite", "run_scoreboard", "scoreboard_table", "floored_ratio", "PEERS", "suite_records",
+           "paired_runs"]
 
 PEERS = ("gp-ei", "tpe", "random")
 
@@ -124,8 +125,16 @@ def run_scoreboard(root: str | Path, model: str | None, acquisition: str | None,
         run_all(specs, methods, seeds, e.budget, folder, jobs=jobs, model=model, progress=progress)
 
 
-def _paired(recs: list[dict], methods: list[str], model_id: str | None, icee: str) -> dict:
-    """(task, seed) -> {method: record} for the pairs that every method finished."""
+def suite_records(root: str | Path, entry: ScoreSuite, quick: bool) -> list[dict]:
+    """The runs in ``root`` of the (task, seed) pairs that ``entry``'s quick or full form holds."""
+    seeds = set(entry.quick_seeds if quick else entry.seeds)
+    specs = entry.specs(quick) if entry.quick_count else None  # gp suites: the runs' specs are the tasks'
+    return [r for r in read_records(Path(root) / entry.name) if r["seed"] in seeds and (specs is None or r["spec"] in specs)]
+
+
+def paired_runs(recs: list[dict], methods: list[str], model_id: str | None, icee: str) -> dict:
+    """(task, seed) -> {method: record} for the pairs that every method finished (the ICEE method's
+    runs only where they are of the model ``model_id``)."""
     by: dict = {}
     for r in recs:
         if r.get("status") != "ok" or r["method"] not in methods:
@@ -154,11 +163,7 @@ def scoreboard_table(root: str | Path, model: str | None, acquisition: str | Non
              "|---|---|---|---|---|---|---|---|---|---|"]
     ratios = {p: [] for p in PEERS}
     for e in _selected(SCOREBOARD, suites):
-        recs = read_records(root / e.name)
-        seeds = set(e.quick_seeds if quick else e.seeds)
-        specs = e.specs(quick) if e.quick_count else None  # gp suites: the runs' specs are the tasks'
-        recs = [r for r in recs if r["seed"] in seeds and (specs is None or r["spec"] in specs)]
-        pairs = _paired(recs, [icee, *PEERS], mid, icee)
+        pairs = paired_runs(suite_records(root, e, quick), [icee, *PEERS], mid, icee)
         if not pairs:
             lines.append(f"| {e.name} | 0 | - | not run | | | | | | |")
             continue
