@@ -77,12 +77,15 @@ class DistanceAttention(nn.Module):
         k_null = torch.zeros(S, h, 1, k_pos.shape[-1], dtype=k.dtype, device=k.device)
         k_null[..., -1] = 1.0
         k_aug = torch.cat([k, torch.cat([k_null, k_pos], dim=2)], -1)  # (S, h, K, dh + D + 2)
-        logits = q_aug @ k_aug.transpose(-1, -2)  # (S, h, Q, K)
-        if mismatch is not None:  # the null key has no position: no mismatch
-            logits = logits - s * F.pad(mismatch, (1, 0))
-        if key_mask is not None:
-            logits = logits + key_mask
-        out = torch.softmax(logits, dim=-1) @ v  # (S, h, Q, dh)
+        # the distance bias, softmax and weighted sum stay in fp32 under a bf16 autocast (only the linear
+        # layers take bf16): in bf16 a bias of s|u|^2 ~ 100 would carry errors of about one nat
+        with torch.autocast(xq.device.type, enabled=False):
+            logits = q_aug.float() @ k_aug.float().transpose(-1, -2)  # (S, h, Q, K)
+            if mismatch is not None:  # the null key has no position: no mismatch
+                logits = logits - s * F.pad(mismatch, (1, 0))
+            if key_mask is not None:
+                logits = logits + key_mask
+            out = torch.softmax(logits, dim=-1) @ v.float()  # (S, h, Q, dh)
         return self.o(out.transpose(1, 2).reshape(S, Q, w))
 
 

@@ -78,7 +78,7 @@ def _train(args: argparse.Namespace) -> int:
     try:
         summary = train(cfg, args.out, resume=args.resume, device=args.device,
                         time_limit_s=None if args.minutes is None else 60 * args.minutes,
-                        progress=not args.no_progress, source=source, val_sampler=val_sampler)
+                        progress=not args.no_progress, source=source, val_sampler=val_sampler, bf16=args.bf16)
     finally:
         if dist:
             import torch.distributed as td
@@ -265,6 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     t.add_argument("--threads", type=int, default=None,
                    help="intra-op threads (default: torch's, all cores); use 1 per run when runs share the cores")
+    t.add_argument("--bf16", action="store_true",
+                   help="bf16 autocast on the CPU (AMX); attention softmax and losses stay fp32")
     t.add_argument("--tables", default=None, help=".npz of user tables X_0, y_0, X_1, y_1, ... (a table prior)")
     t.add_argument("--logs", default=None, help=".npz of logged trajectories (see icee_bo.logged_trajectories.save_logs)")
     t.set_defaults(func=_train)

@@ -131,3 +131,22 @@ def test_two_process_gloo_ddp_matches_single_process(tmp_path):
     a, b = load_model(tmp_path / "single"), load_model(tmp_path / "ddp")
     for (k, v), (_, w) in zip(a.state_dict().items(), b.state_dict().items()):
         assert torch.allclose(v, w, atol=1e-5), k
+
+
+def test_bf16_training_lowers_loss_and_keeps_the_attention_in_fp32(tmp_path):
+    cfg = dataclasses.replace(TINY, steps=150)
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        init = ICEEModel(cfg.model)
+    training.train(cfg, tmp_path, progress=False, bf16=True)
+    assert _held_out_loss(load_model(tmp_path), cfg) < 0.85 * _held_out_loss(init, cfg)
+    # under the autocast the linear layers run in bf16 but the distance bias and softmax in fp32: with
+    # sharp kernels (logits of hundreds) the loss moves by 3e-4 of itself; with them in bf16, by 4e-3
+    b = data.make_batch(cfg, 5)
+    for blk in [*init.hist_blocks, *init.cand_blocks]:
+        blk.attn.raw_scale.data.fill_(200.0)  # sharp kernels: logits of hundreds
+    with torch.no_grad():
+        fp32 = float(training.batch_loss(init, b, cfg, 16))
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            bf16 = float(training.batch_loss(init, b, cfg, 16))
+    assert abs(bf16 - fp32) < 1e-3 * abs(fp32), (fp32, bf16)

@@ -62,7 +62,7 @@ class _Objective(torch.nn.Module):
 
 def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
           time_limit_s: float | None = None, progress: bool = True, source: BatchSource | None = None,
-          val_sampler: TaskSampler | None = None, stop_after: int | None = None) -> dict:
+          val_sampler: TaskSampler | None = None, stop_after: int | None = None, bf16: bool = False) -> dict:
     """Train (or resume training) a model; checkpoints and metrics go to ``out``.
 
     Writes ``out/model.safetensors`` + ``config.json`` (latest), ``out/best/`` (best
@@ -85,6 +85,9 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         val_sampler: task sampler for validation (default the GP prior ``cfg.prior``).
         stop_after: stop (with a checkpoint) once this many steps are done, as an
             interruption would; the schedule still follows ``cfg.steps``.
+        bf16: on the CPU, bf16 autocast of the training step (the linear layers on AMX units; the
+            attention's distance bias and softmax and the losses stay fp32;
+            ``benchmarks/results/speed/training.md``). CUDA always uses it.
 
     Ctrl-C (``KeyboardInterrupt``) and ``SIGTERM`` end the current step, write a checkpoint
     and a validation (so ``best/`` exists), and return; a time-limited run ends the same way.
@@ -108,6 +111,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     out = Path(out)
     source = source if source is not None else prior_batches(cfg)
     run = start_run(cfg, out, resume, device, progress, _Objective)
+    autocast = lambda: _autocast(run.dev, bf16)
     interrupted, final_record = False, None
     with ExitStack() as stack:
         stop_signal = stack.enter_context(sigterm_flag(run.rank == 0))
@@ -115,7 +119,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         last_checkpoint = time.time()
         try:
             while run.step < cfg.steps:
-                _train_step(run, source, log)
+                _train_step(run, source, log, autocast)
                 record = log.step_record(run)
                 if run.step == cfg.steps:
                     final_record, record = record, None  # logged with the final validation, after the checkpoint
@@ -145,13 +149,13 @@ def _check_time_limit(time_limit_s) -> None:
         raise InputError(f"time_limit_s (--minutes) must be a positive number of seconds, got {time_limit_s!r}")
 
 
-def _train_step(run: Run, source: BatchSource, log: Progress) -> None:
+def _train_step(run: Run, source: BatchSource, log: Progress, autocast) -> None:
     """One optimiser step on this rank's share of global batch ``run.step``; ``run.step`` then counts it."""
     cfg, world = run.cfg, run.world
     ta = time.time()
     batch = source(run.step).rows(slice(run.rank * run.shard, (run.rank + 1) * run.shard)).to(run.dev)
     tb = time.time()
-    with _autocast(run.dev):
+    with autocast():
         loss = run.net(batch)
     if world > 1:
         loss_all = loss.detach().clone()
@@ -170,9 +174,11 @@ def _train_step(run: Run, source: BatchSource, log: Progress) -> None:
     log.count(tb - ta, time.time() - tb, cfg.batch_size * cfg.prefixes)
 
 
-def _autocast(dev: torch.device):
-    """bf16 autocast on CUDA, none on the CPU."""
-    return torch.autocast("cuda", dtype=torch.bfloat16) if dev.type == "cuda" else torch.autocast("cpu", enabled=False)
+def _autocast(dev: torch.device, bf16_cpu: bool):
+    """bf16 autocast on CUDA, and on the CPU when ``bf16_cpu``."""
+    if dev.type == "cuda":
+        return torch.autocast("cuda", dtype=torch.bfloat16)
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16_cpu)
 
 
 def _validate(run: Run, val_sampler: TaskSampler | None, record: dict) -> dict:
