@@ -85,9 +85,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         val_sampler: task sampler for validation (default the GP prior ``cfg.prior``).
         stop_after: stop (with a checkpoint) once this many steps are done, as an
             interruption would; the schedule still follows ``cfg.steps``.
-        bf16: on the CPU, bf16 autocast of the training step (the linear layers on AMX units; the
-            attention's distance bias and softmax and the losses stay fp32;
-            ``benchmarks/results/speed/training.md``). CUDA always uses it.
+        bf16: bf16 autocast of the training step on the CPU too (CUDA always has it): the linear
+            layers in bf16, the attention's softmax and the losses in fp32.
 
     Ctrl-C (``KeyboardInterrupt``) and ``SIGTERM`` end the current step, write a checkpoint
     and a validation (so ``best/`` exists), and return; a time-limited run ends the same way.
