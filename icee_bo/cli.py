@@ -79,6 +79,10 @@ def _train(args: argparse.Namespace) -> int:
         summary = train(cfg, args.out, resume=args.resume, device=args.device,
                         time_limit_s=None if args.minutes is None else 60 * args.minutes,
                         progress=not args.no_progress, source=source, val_sampler=val_sampler, bf16=args.bf16)
+        if dist:  # the other ranks wait for rank 0's final validation: tearing gloo down under it aborted a rank
+            import torch.distributed as td
+
+            td.barrier()
     finally:
         if dist:
             import torch.distributed as td
