@@ -17,7 +17,7 @@ import torch.nn.functional as F
 
 from icee_bo.core.params import is_int
 from icee_bo.errors import DecisionError, InputError
-from icee_bo.model import ICEEModel
+from icee_bo.model import PREDICTIVE_ACQUISITIONS, ICEEModel
 
 __all__ = ["CandidateScorer", "ScoringSettings", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES",
            "intra_op_threads", "auto_threads", "THREADS_LARGE_N"]
@@ -172,7 +172,7 @@ class CandidateScorer:
         stage has no bar distribution) the policy head it approximates: EI for ``"pred-ei"`` where
         the model has an EI head, else PI."""
         a = self.acquisition
-        if a.startswith("pred-"):
+        if a in PREDICTIVE_ACQUISITIONS:
             return "ei" if a == "pred-ei" and self.model.cfg.ei_head else "pi"
         return a
 
