@@ -80,13 +80,9 @@ def _train(args: argparse.Namespace) -> int:
                         time_limit_s=None if args.minutes is None else 60 * args.minutes,
                         progress=not args.no_progress, source=source, val_sampler=val_sampler, bf16=args.bf16)
         if dist:  # the other ranks wait for rank 0's final validation: tearing gloo down under it aborted a rank
-            import torch.distributed as td
-
             td.barrier()
     finally:
         if dist:
-            import torch.distributed as td
-
             td.destroy_process_group()
     if int(os.environ.get("RANK", 0)) == 0:  # one summary per run, not one per DDP process
         print(" ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in summary.items()))
