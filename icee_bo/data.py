@@ -107,9 +107,15 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
             lat = tasks.latent.unsqueeze(1).expand(B, P, -1, D)
             xh = lat.gather(2, hist_idx.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, -1, D)
             xq = lat.gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
-        mean, var = posterior_predictive(xh, yh, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
+        m_h = m_q = 0.0
+        if tasks.mean is not None:  # the task's known prior mean: the posterior is that of y - mean
+            m = tasks.mean.unsqueeze(1).expand(B, P, -1)
+            m_h = m.gather(-1, hist_idx).reshape(S, -1)
+            m_q = m.gather(-1, qi).reshape(S, Q)
+        mean, var = posterior_predictive(xh, yh - m_h, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
                                          rep(tasks.kernel), rep(tasks.noise_std),
                                          None if tasks.cat is None else rep(tasks.cat))
+        mean = mean + m_q
         pi, ei = exact_expected_improvement(mean, var, inc)
         use = rep(tasks.exact).unsqueeze(1)
         target, gain = torch.where(use, pi, target), torch.where(use, ei, gain)

@@ -13,7 +13,7 @@ from icee_bo.config import TrainConfig
 from icee_bo.data import make_batch
 from icee_bo.model import ICEEModel, ModelConfig, history_features
 from icee_bo.priors import (GPPriorConfig, exact_expected_improvement, exact_probability_of_improvement,
-                            posterior_predictive)
+                            posterior_predictive, sample_gp_tasks)
 
 
 def test_exact_pi_and_ei_match_monte_carlo():
@@ -95,3 +95,27 @@ def test_oracle_pi_is_the_exact_pi_and_beats_random():
     for rule, q in (("ei", 0.02), ("ucb", 0.02), ("ts", 0.1)):  # Thompson sampling explores more
         res = OracleGP(h, rule).minimize(lambda i: float(task.values[i]), task.X, budget=20, seed=0, by_index=True)
         assert res.best_y <= np.quantile(task.values, q), rule
+
+
+def test_bowl_tasks_keep_exact_targets_with_their_prior_mean():
+    # a known quadratic prior mean: the exact PI and EI must still be the expectations of the sampled labels
+    prior = GPPriorConfig(d_min=1, d_max=3, noise_prob=0.0, bowl_prob=1.0, bowl_amplitude=(2.0, 8.0))
+    base = TrainConfig(prior=prior, model=ModelConfig(ei_head=True), batch_size=16, queries=64,
+                       n_range=(128, 160), t_max=20)
+    ex = dataclasses.replace(base, targets="exact")
+    s = [make_batch(base, k) for k in range(12)]
+    e = [make_batch(ex, k) for k in range(12)]
+    assert all(b.exact.all() for b in e)
+    for field in ("target", "improvement"):  # the same queries: a paired z-test of the sampled minus the exact label
+        diff = torch.cat([getattr(bs, field)[bs.q_valid] - getattr(be, field)[be.q_valid] for bs, be in zip(s, e)])
+        assert abs(float(diff.mean())) < 4 * float(diff.std()) / math.sqrt(len(diff)), field
+
+
+def test_bowl_prior_adds_a_known_mean_and_leaves_other_streams_unchanged():
+    gen = lambda: torch.Generator().manual_seed(3)
+    plain = sample_gp_tasks(GPPriorConfig(), 4, 64, gen())
+    assert plain.mean is None
+    bowl = sample_gp_tasks(GPPriorConfig(bowl_prob=1.0), 4, 64, gen())
+    assert torch.equal(plain.x, bowl.x)  # the bowl's draws come after the function's
+    assert torch.allclose(bowl.f.double() - bowl.mean, plain.f.double(), atol=1e-5)
+    assert (bowl.mean >= 0).all() and (bowl.mean.std(1) > 0).all()

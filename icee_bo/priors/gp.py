@@ -63,6 +63,15 @@ class GPPriorConfig:
             second with a 4x shorter lengthscale and a 0.1-0.5x output scale (structure at
             two scales); ``exact`` is False for it.
 
+        bowl_prob: probability that ``f`` has a known, non-zero prior mean: a quadratic bowl
+            ``m(z) = A * sum_i w_i (z_i - c_i)^2`` on the kernel's coordinates, with the centre
+            ``c`` uniform in ``[-0.5, 1.5]^d`` (outside the cube it is a global trend towards a
+            face or corner), weights ``w_i`` log-uniform in ``[0.1, 1]`` (0 on irrelevant and
+            categorical dimensions) normalised to sum 1, and amplitude ``A`` log-uniform in
+            ``bowl_amplitude`` times ``sqrt(outputscale)``. Test functions such as Rosenbrock, Griewank or Ackley
+            are a bowl plus ripples, which a zero-mean GP draw rarely is. The mean is part of
+            the task's stated prior (``TaskBatch.mean``), so its posterior stays exact.
+        bowl_amplitude: see ``bowl_prob``.
         categorical_prob: in the ``"table"`` design, each grid dimension is categorical with
             this probability: its levels (codes ``k / (L - 1)``) have no order, and the kernel
             sees only whether two levels match (a mismatch adds ``1 / lengthscale^2`` to the
@@ -95,6 +104,8 @@ class GPPriorConfig:
     sum_kernel_prob: float = 0.0
     categorical_prob: float = 0.0
     d_skew: float = 0.0
+    bowl_prob: float = 0.0
+    bowl_amplitude: tuple[float, float] = (0.5, 8.0)
 
     def __post_init__(self) -> None:
         if not 1 <= self.d_min <= self.d_max <= self.pad_to:
@@ -107,7 +118,7 @@ class GPPriorConfig:
         for k in self.designs:
             if k not in DESIGNS:
                 raise ConfigError(f"Unknown design {k!r}; valid designs are {DESIGNS}")
-        for name in ("lengthscale_range", "outputscale_range", "noise_range"):
+        for name in ("lengthscale_range", "outputscale_range", "noise_range", "bowl_amplitude"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise ConfigError(f"{name} must satisfy 0 < low <= high, got {(lo, hi)}")
@@ -120,7 +131,8 @@ class GPPriorConfig:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if not (math.isfinite(self.d_skew) and self.d_skew >= 0):
             raise ConfigError(f"d_skew must be a finite number >= 0, got {self.d_skew}")
-        for name in ("irrelevant_prob", "input_warp_prob", "heavy_noise_prob", "sum_kernel_prob", "categorical_prob"):
+        for name in ("irrelevant_prob", "input_warp_prob", "heavy_noise_prob", "sum_kernel_prob", "categorical_prob",
+                     "bowl_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.lengthscale_spread < 1.0:
@@ -148,6 +160,9 @@ class TaskBatch:
             after the input warp), or None when they equal ``x``.
         cat: ``(B, pad_to)`` bool flags of categorical dimensions (compared by match/mismatch),
             or None when no dimension is.
+        mean: ``(B, N)`` float64 prior mean of ``f`` at each candidate (before any output
+            warp), or None when it is zero for every task; the exact posterior is that of
+            ``f - mean``.
     """
 
     x: torch.Tensor
@@ -161,6 +176,7 @@ class TaskBatch:
     exact: torch.Tensor
     latent: torch.Tensor | None = None
     cat: torch.Tensor | None = None
+    mean: torch.Tensor | None = None
 
     @staticmethod
     def concat(parts: list["TaskBatch"]) -> "TaskBatch":
@@ -174,6 +190,8 @@ class TaskBatch:
             if name == "cat":  # a part without categorical dimensions: all False
                 vals = [torch.zeros(p.x.shape[0], p.x.shape[2], dtype=torch.bool) if v is None else v
                         for p, v in zip(parts, vals)]
+            if name == "mean":  # a part without a prior mean: zero
+                vals = [torch.zeros(p.f.shape, dtype=torch.float64) if v is None else v for p, v in zip(parts, vals)]
             return torch.cat(vals)
         return TaskBatch(**{f.name: cat(f.name) for f in dataclasses.fields(TaskBatch)})
 
@@ -254,12 +272,15 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     cat_or_none = cat if bool(cat.any()) else None
     f, exact = _draw_functions(cfg, x if latent is None else latent, active, lengthscale, outputscale, kernel,
                                cat_or_none, gen)
+    mean = _bowl_mean(cfg, x if latent is None else latent, lengthscale, outputscale, cat, gen)
+    if mean is not None:
+        f = f + mean
     y, noise_std = _observe(cfg, f, outputscale, exact, gen)
     f, y, warped = _output_warp(cfg, f, y, gen)
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
         outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
-        latent=None if latent is None else latent.float(), cat=cat_or_none,
+        latent=None if latent is None else latent.float(), cat=cat_or_none, mean=mean,
     )
 
 
@@ -331,6 +352,23 @@ def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, ke
             f = f.index_add(0, rows, (robust_cholesky(K2) @ z2[rows]).squeeze(-1))
         exact &= ~two
     return f, exact
+
+
+def _bowl_mean(cfg: GPPriorConfig, xk: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor,
+               cat: torch.Tensor, gen: torch.Generator) -> torch.Tensor | None:
+    """The known prior mean ``(B, N)`` of the tasks with a bowl (zero on the others), or None; see ``bowl_prob``."""
+    if cfg.bowl_prob <= 0:  # draws nothing when off: old data streams are unchanged
+        return None
+    B, _, D = xk.shape
+    has = torch.rand(B, generator=gen) < cfg.bowl_prob
+    centre = -0.5 + 2.0 * torch.rand(B, 1, D, generator=gen, dtype=torch.float64)
+    longest = cfg.lengthscale_range[1] * math.sqrt(cfg.pad_to) * cfg.lengthscale_spread * (1 + 1e-9)
+    relevant = (lengthscale <= longest) & ~cat  # active, not made irrelevant, and ordered
+    w = torch.where(relevant, _log_uniform(0.1, 1.0, (B, D), gen), 0.0)
+    w = w / w.sum(1, keepdim=True).clamp_min(1e-12)
+    amp = _log_uniform(*cfg.bowl_amplitude, (B,), gen) * outputscale.sqrt()
+    bowl = (w.unsqueeze(1) * (xk.double() - centre).square()).sum(-1)  # (B, N)
+    return torch.where(has, amp, 0.0).unsqueeze(1) * bowl
 
 
 def _observe(cfg: GPPriorConfig, f: torch.Tensor, outputscale: torch.Tensor, exact: torch.Tensor,
