@@ -20,7 +20,7 @@ from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import PREDICTIVE_ACQUISITIONS, ICEEModel
 
 __all__ = ["CandidateScorer", "ScoringSettings", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES",
-           "intra_op_threads", "auto_threads", "THREADS_LARGE_N"]
+           "intra_op_threads", "flush_denormals", "scoring_context", "auto_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
 # at and above this many candidates a decision uses torch's thread count; below it one thread.
@@ -58,6 +58,39 @@ def intra_op_threads(threads: int | None):
         yield
     finally:
         torch.set_num_threads(before)
+
+
+def _flushing_denormals() -> bool:
+    """Whether this thread's CPU flushes denormal floats to zero (a product that would be one reads 0)."""
+    return float(torch.tensor(1e-30) * torch.tensor(1e-10)) == 0.0
+
+
+@contextlib.contextmanager
+def flush_denormals():
+    """Run the block with denormal floats flushed to zero on this thread (``torch.set_flush_denormal``),
+    restoring the previous setting after.
+
+    Attention weights of far history points underflow into the denormal range (an ``exp`` of -90 or
+    less), where x86 arithmetic is many times slower: flushing them cut a decision at N = 1,024, t = 50
+    from 7.0 to 5.3 ms (issue 20). Such a weight is below 1.2e-38, so no score moves by more than that
+    relative amount.
+    """
+    before = _flushing_denormals()
+    if before or not torch.set_flush_denormal(True):  # already on, or a CPU without the mode
+        yield
+        return
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
+
+
+@contextlib.contextmanager
+def scoring_context(threads: int | None):
+    """What every model evaluation of a decision runs inside: ``threads`` intra-op threads
+    (:func:`intra_op_threads`), no autograd, and :func:`flush_denormals`."""
+    with intra_op_threads(threads), torch.inference_mode(), flush_denormals():
+        yield
 
 
 _is_int = is_int  # the package's one "an integer, not a bool" rule (icee_bo.core.params)
@@ -160,7 +193,7 @@ class CandidateScorer:
         # "auto": one thread for small sets; for large ones every thread torch may use here (all cores
         # by default, 1 inside a benchmark worker that was limited to one)
         self.threads = auto_threads(n) if threads == "auto" else threads
-        with intra_op_threads(self.threads), torch.inference_mode():
+        with scoring_context(self.threads):
             self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, width), once per campaign
             # the first stage's candidate features, when it may run
             self.cascade = shortlist is not None and shortlist < N
@@ -211,12 +244,12 @@ class CandidateScorer:
         """``(B, N)`` log-scores of the first stage alone (what the cascade shortlists by), for the
         history ``index``, ``y`` as in :meth:`log_scores`; needs a model with a first stage."""
         if self.c is None:
-            with intra_op_threads(self.threads), torch.inference_mode():
+            with scoring_context(self.threads):
                 self.c = self.model.screen_features(self.q, self.x, self.d, self.cat)
         index = torch.as_tensor(index, dtype=torch.long, device=self.x.device)
         xh = torch.gather(self.x, 1, index.unsqueeze(-1).expand(-1, -1, self.x.shape[-1]))
         y = torch.as_tensor(y, device=self.x.device).to(torch.float64)
-        with intra_op_threads(self.threads), torch.inference_mode():
+        with scoring_context(self.threads):
             memory, key_mask = self.model.encode_history(xh, y, torch.ones(y.shape, dtype=torch.bool, device=y.device),
                                                          self.d, self.cat)
             return self._first_stage(torch.full(self.x.shape[:2], math.nan, device=self.x.device), memory, key_mask, xh, y)
@@ -239,7 +272,7 @@ class CandidateScorer:
         valid = torch.ones(y.shape, dtype=torch.bool, device=dev)
         out = torch.full(self.x.shape[:2], math.nan, device=dev)  # any entry left unscored fails the finite check
         m = self.model
-        with intra_op_threads(self.threads), torch.inference_mode():
+        with scoring_context(self.threads):
             t0 = time.perf_counter()
             memory, key_mask = m.encode_history(xh, y, valid, self.d, self.cat)
             t1 = time.perf_counter()
