@@ -6,9 +6,9 @@
 For the same pre-generated batches (one process, one thread unless --threads; pause any background
 training first), it times an optimiser step (forward, backward, AdamW) in fp32, under CPU bf16 autocast
 (matmuls on the AMX units; torch's CPU autocast keeps softmax, layer norm and the losses' reductions in
-fp32) and under ``torch.compile``, and the data generator's share of a step. For bf16 it also reports the
-loss's relative difference from fp32 on the same weights and batches, and the cosine between the two
-gradients. Medians over ``--steps`` steps after ``--warmup`` untimed ones.
+fp32), each with and without denormal floats flushed to zero, and under ``torch.compile``, and the data
+generator's share of a step. For bf16 it also reports the loss's relative difference from fp32 on the
+same weights and batches, and the cosine between the two gradients. Medians over ``--steps`` steps after ``--warmup`` untimed ones.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import torch
 
 from icee_bo.config import load_config
 from icee_bo.data import make_batch
+from icee_bo.decision import flush_denormals
 from icee_bo.model import ICEEModel
 from icee_bo.training.objective import batch_loss
 
@@ -80,10 +81,15 @@ def main(argv=None) -> int:
     base = ICEEModel(cfg.model)
     rows = []
     fp32 = statistics.median(_step_times(copy.deepcopy(base), batches, cfg, False, a.warmup))
-    rows.append(("fp32 (what training uses)", fp32, ""))
+    rows.append(("fp32", fp32, ""))
     bf16 = statistics.median(_step_times(copy.deepcopy(base), batches, cfg, True, a.warmup))
     rel, cos = _parity(copy.deepcopy(base), batches[: min(6, n)], cfg)
     rows.append(("bf16 autocast", bf16, f"loss rel. diff {rel:.1e}, gradient cosine {cos:.4f}"))
+    with flush_denormals():  # far keys' attention weights underflow into denormals, which x86 computes slowly
+        flushed = statistics.median(_step_times(copy.deepcopy(base), batches, cfg, False, a.warmup))
+        rows.append(("fp32, denormals flushed (what training uses)", flushed, ""))
+        rows.append(("bf16 autocast, denormals flushed (--bf16)",
+                     statistics.median(_step_times(copy.deepcopy(base), batches, cfg, True, a.warmup)), ""))
     if not a.no_compile:
         compiled = copy.deepcopy(base)
         tc = time.perf_counter()

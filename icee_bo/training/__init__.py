@@ -38,6 +38,7 @@ import torch
 from icee_bo.checkpoints import save_model
 from icee_bo.config import TrainConfig
 from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
+from icee_bo.decision import flush_denormals
 from icee_bo.errors import InputError, TrainingError
 from icee_bo.model import ICEEModel
 from icee_bo.training.interrupts import CHECKPOINT_NEARLY_DONE, final_validation, sigint_deferred, sigterm_flag
@@ -113,6 +114,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     autocast = lambda: _autocast(run.dev, bf16)
     interrupted, final_record = False, None
     with ExitStack() as stack:
+        stack.enter_context(flush_denormals())  # 1.07x a step in fp32, 1.30x with --bf16 (benchmarks/train_throughput.py)
         stop_signal = stack.enter_context(sigterm_flag(run.rank == 0))
         log = stack.enter_context(closing(Progress(run, progress)))
         last_checkpoint = time.time()
