@@ -4,6 +4,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 import torch
 
 from icee_bo import Optimizer
@@ -97,17 +98,24 @@ def test_oracle_pi_is_the_exact_pi_and_beats_random():
         assert res.best_y <= np.quantile(task.values, q), rule
 
 
-def test_bowl_tasks_keep_exact_targets_with_their_prior_mean():
-    # a known quadratic prior mean: the exact PI and EI must still be the expectations of the sampled labels
-    prior = GPPriorConfig(d_min=1, d_max=3, noise_prob=0.0, bowl_prob=1.0, bowl_amplitude=(2.0, 8.0))
+@pytest.mark.parametrize("prior", [
+    GPPriorConfig(d_min=1, d_max=3, noise_prob=0.0, bowl_prob=1.0, bowl_amplitude=(2.0, 8.0)),
+    GPPriorConfig(d_min=2, d_max=4, noise_prob=0.3, kernels=("rbf-additive", "matern52-additive"), irrelevant_prob=0.3),
+], ids=["bowl", "additive"])
+def test_exact_targets_of_bowls_and_additive_kernels_are_the_sampled_labels_expectations(prior):
+    # a known quadratic prior mean, or an additive kernel: the exact PI and EI must still be the
+    # expectations of the sampled labels
     base = TrainConfig(prior=prior, model=ModelConfig(ei_head=True), batch_size=16, queries=64,
                        n_range=(128, 160), t_max=20)
     ex = dataclasses.replace(base, targets="exact")
     s = [make_batch(base, k) for k in range(12)]
     e = [make_batch(ex, k) for k in range(12)]
     assert all(b.exact.all() for b in e)
-    for field in ("target", "improvement"):  # the same queries: a paired z-test of the sampled minus the exact label
-        diff = torch.cat([getattr(bs, field)[bs.q_valid] - getattr(be, field)[be.q_valid] for bs, be in zip(s, e)])
+    for field in ("target", "improvement"):
+        # the same queries: a paired z-test of the sampled minus the exact label, one mean per history
+        # (the queries of one history are correlated)
+        diff = torch.cat([torch.where(bs.q_valid, getattr(bs, field) - getattr(be, field), 0.0).sum(1)
+                          / bs.q_valid.sum(1) for bs, be in zip(s, e)])
         assert abs(float(diff.mean())) < 4 * float(diff.std()) / math.sqrt(len(diff)), field
 
 

@@ -1,3 +1,4 @@
+import dataclasses
 import math
 
 import torch
@@ -65,3 +66,32 @@ def test_output_warp_is_monotone_and_optional():
         assert torch.equal(torch.argsort(a.y[i]), torch.argsort(b.y[i]))
     assert not torch.allclose(a.f, b.f)
     assert float(b.f.min()) >= 0.0 and float(b.f.max()) <= 1.0
+
+
+def test_additive_kernels_average_one_dimensional_ones_over_active_dimensions():
+    gen = torch.Generator().manual_seed(2)
+    x1, x2 = torch.rand(2, 5, 4, generator=gen, dtype=torch.float64), torch.rand(2, 6, 4, generator=gen, dtype=torch.float64)
+    x1[..., 3] = x2[..., 3] = 0.0  # a padded dimension
+    ls = torch.tensor([[0.3, 0.5, 0.8, 1.0]] * 2, dtype=torch.float64)
+    active = torch.tensor([[True, True, True, False]] * 2)
+    K = kernel_matrix(x1, x2, ls, torch.tensor([2.0, 2.0]), torch.tensor([2, 3]), None, active)
+    one_d = [kernel_matrix(x1[..., j:j + 1], x2[..., j:j + 1], ls[:, j:j + 1], torch.tensor([2.0, 2.0]),
+                           torch.tensor([0, 1])) for j in range(3)]
+    assert torch.allclose(K, sum(one_d) / 3, atol=1e-12)
+
+
+def test_additive_draws_have_no_interactions():
+    # f(a, b) + f(a', b') - f(a, b') - f(a', b) = 0 for a sum of one-coordinate functions
+    cfg = GPPriorConfig(d_min=2, d_max=2, pad_to=2, kernels=("rbf-additive", "matern52-additive"), designs=("grid",))
+    tb = sample_gp_tasks(cfg, 6, 64, torch.Generator().manual_seed(4))
+    joint = sample_gp_tasks(dataclasses.replace(cfg, kernels=("rbf", "matern52")), 6, 64, torch.Generator().manual_seed(4))
+    def contrast(t):
+        out = []
+        for b in range(6):
+            f = {tuple(r): v for r, v in zip(t.x[b].tolist(), t.f[b].tolist())}
+            keys = list(f)
+            for (a, c), (a2, c2) in zip(keys[:-1:2], keys[1::2]):
+                if (a, c2) in f and (a2, c) in f and a != a2 and c != c2:
+                    out.append(abs(f[(a, c)] + f[(a2, c2)] - f[(a, c2)] - f[(a2, c)]) / float(t.f[b].std()))
+        return max(out)
+    assert contrast(tb) < 0.05 < contrast(joint)

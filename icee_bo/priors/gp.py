@@ -32,7 +32,8 @@ class GPPriorConfig:
         d_min, d_max: range of input dimensions (inclusive); inputs are zero-padded to
             ``pad_to`` dimensions.
         pad_to: padded input width (the model's ``d_max``).
-        kernels: kernel families drawn uniformly per task.
+        kernels: kernel families drawn uniformly per task (:data:`KERNELS`; an ``"-additive"``
+            one makes ``f`` a sum of one-dimensional functions, each coordinate's own GP).
         lengthscale_range: per-task base lengthscale, log-uniform in this range and
             multiplied by ``sqrt(d)`` (inputs live in the unit cube).
         lengthscale_spread: each dimension's lengthscale is the base times a log-uniform
@@ -88,7 +89,7 @@ class GPPriorConfig:
     d_min: int = 1
     d_max: int = 8
     pad_to: int = 8
-    kernels: tuple[str, ...] = KERNELS
+    kernels: tuple[str, ...] = ("rbf", "matern52")
     lengthscale_range: tuple[float, float] = (0.07, 0.5)
     lengthscale_spread: float = 1.5
     outputscale_range: tuple[float, float] = (0.5, 2.0)
@@ -336,7 +337,7 @@ def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, ke
     """``f`` ``(B, N)`` drawn from the GP at ``xk`` (plus a second, shorter kernel's draw on some
     tasks), and ``exact`` ``(B,)``: the task is a draw from its own stated GP."""
     B, n, _ = xk.shape
-    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel, cat)
+    K = kernel_matrix(xk, xk, torch.where(active, lengthscale, 1.0), outputscale, kernel, cat, active)
     L = robust_cholesky(K)
     z = torch.randn(B, n, 1, generator=gen, dtype=torch.float64)
     f = (L @ z).squeeze(-1)
@@ -348,7 +349,7 @@ def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, ke
         rows = two.nonzero().squeeze(1)  # the second draw is computed only where it is used
         if len(rows):
             K2 = kernel_matrix(xk[rows], xk[rows], torch.where(active, lengthscale / 4, 1.0)[rows], scale2[rows],
-                               kernel[rows], None if cat is None else cat[rows])
+                               kernel[rows], None if cat is None else cat[rows], active[rows])
             f = f.index_add(0, rows, (robust_cholesky(K2) @ z2[rows]).squeeze(-1))
         exact &= ~two
     return f, exact

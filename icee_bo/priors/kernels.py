@@ -1,5 +1,5 @@
 """The GP prior's stationary kernels (RBF, Matérn-5/2, with an overlap term for categorical
-dimensions) and a Cholesky factorisation that never fails."""
+dimensions; joint or additive over the dimensions) and a Cholesky factorisation that never fails."""
 
 from __future__ import annotations
 
@@ -9,14 +9,25 @@ import torch
 
 from icee_bo.distances import add_level_mismatch
 
-__all__ = ["KERNELS", "kernel_matrix", "robust_cholesky"]
+__all__ = ["KERNELS", "ADDITIVE", "kernel_matrix", "robust_cholesky"]
 
-KERNELS = ("rbf", "matern52")
+# an "-additive" kernel is the mean over the active dimensions of one-dimensional kernels of the same family
+# (Kandasamy et al. 2015, additive GP-UCB): f is a sum of functions of one coordinate each
+KERNELS = ("rbf", "matern52", "rbf-additive", "matern52-additive")
+ADDITIVE = 2  # kernel indices from this one on are additive; ``index % ADDITIVE`` is the family
+
+
+def _family(r2: torch.Tensor, matern: bool) -> torch.Tensor:
+    """The RBF or Matérn-5/2 correlation at squared scaled distances ``r2`` (overwritten)."""
+    if not matern:
+        return torch.exp(r2.mul_(-0.5))
+    s5 = r2.sqrt().mul_(math.sqrt(5.0))
+    return (1.0 + s5 + (5.0 / 3.0) * r2).mul_(torch.exp(-s5))
 
 
 def kernel_matrix(
     x1: torch.Tensor, x2: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor, kernel: torch.Tensor,
-    cat: torch.Tensor | None = None,
+    cat: torch.Tensor | None = None, active: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Batched stationary kernel.
 
@@ -25,12 +36,27 @@ def kernel_matrix(
         outputscale: ``(B,)``; kernel: ``(B,)`` index into :data:`KERNELS`;
         cat: ``(B, D)`` bool categorical dimensions (a level mismatch adds ``1 / lengthscale^2``
             to the squared distance), or None.
+        active: ``(B, D)`` bool dimensions an additive kernel averages over (padding excluded);
+            None: all ``D``. Joint kernels ignore it (a padded coordinate is 0 in every row).
 
     Returns:
         ``(B, N, M)`` float64 kernel matrices.
     """
     ls = lengthscale.to(torch.float64).unsqueeze(1)  # (B, 1, D)
     x1, x2 = x1.to(torch.float64), x2.to(torch.float64)
+    additive = kernel >= ADDITIVE
+    if bool(additive.any()):
+        out = torch.empty(x1.shape[0], x1.shape[1], x2.shape[1], dtype=torch.float64)
+        joint = ~additive
+        if bool(joint.any()):
+            sub = lambda v: None if v is None else v[joint]
+            out[joint] = kernel_matrix(x1[joint], x2[joint], lengthscale[joint], outputscale[joint], kernel[joint],
+                                       sub(cat))
+        rows = additive.nonzero().squeeze(1)
+        out[rows] = _additive(x1[rows], x2[rows], ls[rows], kernel[rows] % ADDITIVE == 1,
+                              None if cat is None else cat[rows], None if active is None else active[rows]
+                              ).mul_(outputscale[rows].to(torch.float64).view(-1, 1, 1))
+        return out
     if cat is not None and bool(cat.any()):
         keep = (~cat).unsqueeze(1).to(torch.float64)
         r2 = torch.cdist(x1 * keep / ls, x2 * keep / ls).square_()
@@ -40,12 +66,29 @@ def kernel_matrix(
     out = torch.empty_like(r2)
     rbf = kernel == 0
     if rbf.any():
-        out[rbf] = torch.exp(r2[rbf].mul_(-0.5))
+        out[rbf] = _family(r2[rbf], False)
     if (~rbf).any():
-        r2m = r2[~rbf]
-        s5 = r2m.sqrt().mul_(math.sqrt(5.0))
-        out[~rbf] = (1.0 + s5 + (5.0 / 3.0) * r2m).mul_(torch.exp(-s5))
+        out[~rbf] = _family(r2[~rbf], True)
     return out.mul_(outputscale.to(torch.float64).view(-1, 1, 1))
+
+
+def _additive(x1, x2, ls, matern, cat, active) -> torch.Tensor:
+    """``(B, N, M)`` unit-variance additive kernels: the mean over active dimensions of each dimension's
+    correlation (``matern`` ``(B,)``: Matérn-5/2 rows, else RBF; a categorical dimension's squared
+    distance is ``1 / lengthscale^2`` on a level mismatch, 0 on a match)."""
+    r2 = ((x1 / ls).unsqueeze(2) - (x2 / ls).unsqueeze(1)).square_()  # (B, N, M, D)
+    if cat is not None and bool(cat.any()):
+        c = cat.view(cat.shape[0], 1, 1, -1)
+        mism = (x1.unsqueeze(2) != x2.unsqueeze(1)).to(torch.float64) / ls.unsqueeze(1).square()
+        r2 = torch.where(c, mism, r2)
+    k = torch.empty_like(r2)
+    for is_matern in (False, True):
+        rows = matern == is_matern
+        if bool(rows.any()):
+            k[rows] = _family(r2[rows], is_matern)
+    w = torch.ones(x1.shape[0], x1.shape[2], dtype=torch.float64) if active is None else active.to(torch.float64)
+    w = w / w.sum(1, keepdim=True).clamp_min(1.0)
+    return (k * w.view(w.shape[0], 1, 1, -1)).sum(-1)
 
 
 def robust_cholesky(K: torch.Tensor, max_tries: int = 6) -> torch.Tensor:

@@ -35,15 +35,16 @@ def posterior_predictive(
     Returns:
         ``mean`` and ``var`` ``(S, Q)`` float64 (``var`` includes the noise variance).
     """
-    ls = torch.where(torch.isinf(lengthscale), torch.ones_like(lengthscale), lengthscale).to(torch.float64)
+    active = ~torch.isinf(lengthscale)
+    ls = torch.where(active, lengthscale, torch.ones_like(lengthscale)).to(torch.float64)
     os_ = outputscale.to(torch.float64)
     nv = noise_std.to(torch.float64).square()
     m = valid.to(torch.float64)
-    Khh = kernel_matrix(x_hist, x_hist, ls, os_, kernel, cat) * (m.unsqueeze(2) * m.unsqueeze(1))
+    Khh = kernel_matrix(x_hist, x_hist, ls, os_, kernel, cat, active) * (m.unsqueeze(2) * m.unsqueeze(1))
     # noise plus a 1e-6 relative jitter (repeated coordinates of grid designs make Khh singular)
     diag = (nv + 1e-6 * os_).view(-1, 1) * m + (1.0 - m)
     Khh = Khh + torch.diag_embed(diag)
-    Kqh = kernel_matrix(x, x_hist, ls, os_, kernel, cat) * m.unsqueeze(1)  # (S, Q, T)
+    Kqh = kernel_matrix(x, x_hist, ls, os_, kernel, cat, active) * m.unsqueeze(1)  # (S, Q, T)
     A = torch.linalg.solve(Khh, Kqh.transpose(1, 2))  # (S, T, Q)
     y = torch.where(valid, y_hist.to(torch.float64), 0.0)
     mean = (A * y.unsqueeze(2)).sum(1)
