@@ -11,7 +11,27 @@ from torch import nn
 
 from icee_bo.distances import add_level_mismatch
 
-__all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch"]
+__all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch", "key_softmax", "WEIGHT_FLOOR"]
+
+# attention weights below e^-60 of a query's largest are raised to that: far keys' weights would otherwise
+# underflow into denormal floats, which x86 computes many times slower (issue 20)
+WEIGHT_FLOOR = 60.0
+
+
+def key_softmax(logits: torch.Tensor, key_mask: torch.Tensor | None = None) -> torch.Tensor:
+    """Softmax over the last (key) dimension with every logit at most :data:`WEIGHT_FLOOR` below its row's
+    largest, and masked keys (``key_mask`` -inf) at exactly 0.
+
+    Args:
+        logits: ``(..., K)``; key_mask: additive ``0`` / ``-inf`` mask broadcastable to ``logits``, or None.
+    """
+    if key_mask is not None:
+        logits = logits + key_mask
+    floor = logits.detach().amax(-1, keepdim=True) - WEIGHT_FLOOR
+    logits = torch.clamp(logits, min=floor)
+    if key_mask is not None:
+        logits = logits + key_mask  # the clamp raised masked keys to the floor: back to -inf
+    return torch.softmax(logits, dim=-1)
 
 
 class MLP(nn.Module):
@@ -83,9 +103,7 @@ class DistanceAttention(nn.Module):
             logits = q_aug.float() @ k_aug.float().transpose(-1, -2)  # (S, h, Q, K)
             if mismatch is not None:  # the null key has no position: no mismatch
                 logits = logits - s * F.pad(mismatch, (1, 0))
-            if key_mask is not None:
-                logits = logits + key_mask
-            out = torch.softmax(logits, dim=-1) @ v.float()  # (S, h, Q, dh)
+            out = key_softmax(logits, key_mask) @ v.float()  # (S, h, Q, dh)
         return self.o(out.transpose(1, 2).reshape(S, Q, w))
 
 

@@ -20,7 +20,7 @@ from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import PREDICTIVE_ACQUISITIONS, ICEEModel
 
 __all__ = ["CandidateScorer", "ScoringSettings", "check_scoring_settings", "auto_shortlist", "choose", "fantasy_history", "MODES",
-           "intra_op_threads", "flush_denormals", "scoring_context", "auto_threads", "THREADS_LARGE_N"]
+           "intra_op_threads", "scoring_context", "auto_threads", "THREADS_LARGE_N"]
 
 MODES = ("greedy", "sample")
 # at and above this many candidates a decision uses torch's thread count; below it one thread.
@@ -60,36 +60,11 @@ def intra_op_threads(threads: int | None):
         torch.set_num_threads(before)
 
 
-def _flushing_denormals() -> bool:
-    """Whether this thread's CPU flushes denormal floats to zero (a product that would be one reads 0)."""
-    return float(torch.tensor(1e-30) * torch.tensor(1e-10)) == 0.0
-
-
-@contextlib.contextmanager
-def flush_denormals():
-    """Run the block with denormal floats flushed to zero on this thread (``torch.set_flush_denormal``),
-    restoring the previous setting after.
-
-    Attention weights of far history points underflow into the denormal range (an ``exp`` of -90 or
-    less), where x86 arithmetic is many times slower: flushing them cut a decision at N = 1,024, t = 50
-    from 7.0 to 5.3 ms (issue 20). Such a weight is below 1.2e-38, so no score moves by more than that
-    relative amount.
-    """
-    before = _flushing_denormals()
-    if before or not torch.set_flush_denormal(True):  # already on, or a CPU without the mode
-        yield
-        return
-    try:
-        yield
-    finally:
-        torch.set_flush_denormal(False)
-
-
 @contextlib.contextmanager
 def scoring_context(threads: int | None):
     """What every model evaluation of a decision runs inside: ``threads`` intra-op threads
-    (:func:`intra_op_threads`), no autograd, and :func:`flush_denormals`."""
-    with intra_op_threads(threads), torch.inference_mode(), flush_denormals():
+    (:func:`intra_op_threads`) and no autograd."""
+    with intra_op_threads(threads), torch.inference_mode():
         yield
 
 

@@ -15,6 +15,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from icee_bo.attention import key_softmax
+
 __all__ = ["Screen"]
 
 
@@ -81,9 +83,7 @@ class Screen(nn.Module):
         logits = q_aug @ torch.cat([k_null, k_pos], 2).transpose(-1, -2)  # (S, h, Q, K)
         if mismatch is not None:
             logits = logits - s * F.pad(mismatch, (1, 0))
-        if key_mask is not None:
-            logits = logits + key_mask
-        out = (torch.softmax(logits, dim=-1) @ v).transpose(1, 2).reshape(S, Q, h * dv)  # (S, Q, h dv)
+        out = (key_softmax(logits, key_mask) @ v).transpose(1, 2).reshape(S, Q, h * dv)  # (S, Q, h dv)
         lin = self.mlp[0]
         hidden = F.relu(F.linear(out, lin.weight[:, : h * dv]) + c1)
         return self.mlp[2](hidden)

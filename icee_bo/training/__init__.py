@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import contextlib
 from contextlib import ExitStack, closing
 from pathlib import Path
 
@@ -38,7 +39,6 @@ import torch
 from icee_bo.checkpoints import save_model
 from icee_bo.config import TrainConfig
 from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
-from icee_bo.decision import flush_denormals
 from icee_bo.errors import InputError, TrainingError
 from icee_bo.model import ICEEModel
 from icee_bo.training.interrupts import CHECKPOINT_NEARLY_DONE, final_validation, sigint_deferred, sigterm_flag
@@ -47,7 +47,7 @@ from icee_bo.training.progress import Progress
 from icee_bo.training.run import METRICS, RESUMABLE_CHANGES, TRAINER_STATE, Run, save_checkpoint, start_run
 from icee_bo.training.validation import validation_auc
 
-__all__ = ["batch_loss", "validation_auc", "train", "TrainingError", "TRAINER_STATE", "METRICS", "RESUMABLE_CHANGES"]
+__all__ = ["batch_loss", "validation_auc", "train", "TrainingError", "TRAINER_STATE", "METRICS", "RESUMABLE_CHANGES", "flush_denormals"]
 
 
 class _Objective(torch.nn.Module):
@@ -114,7 +114,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     autocast = lambda: _autocast(run.dev, bf16)
     interrupted, final_record = False, None
     with ExitStack() as stack:
-        stack.enter_context(flush_denormals())  # 1.07x a step in fp32, 1.30x with --bf16 (benchmarks/train_throughput.py)
+        stack.enter_context(flush_denormals())
         stop_signal = stack.enter_context(sigterm_flag(run.rank == 0))
         log = stack.enter_context(closing(Progress(run, progress)))
         last_checkpoint = time.time()
@@ -142,6 +142,30 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         interrupted = _finish(run, val_sampler, log, final_record) or interrupted
     return {"steps": run.step, "loss": run.loss, "best_val_auc": run.best_val if math.isfinite(run.best_val) else None,
             **log.throughput(), "interrupted": interrupted}
+
+
+def _flushing_denormals() -> bool:
+    """Whether this thread's CPU flushes denormal floats to zero (a product that would be one reads 0)."""
+    return float(torch.tensor(1e-30) * torch.tensor(1e-10)) == 0.0
+
+
+@contextlib.contextmanager
+def flush_denormals():
+    """Run the block with denormal floats flushed to zero on this thread (``torch.set_flush_denormal``),
+    restoring the previous setting after.
+
+    The model's softmax keeps attention weights out of the denormal range
+    (:func:`icee_bo.attention.key_softmax`), but the backward pass still makes some, and x86 arithmetic on
+    them is many times slower: flushing them is 1.1x a training step (``benchmarks/train_throughput.py``).
+    """
+    before = _flushing_denormals()
+    if before or not torch.set_flush_denormal(True):  # already on, or a CPU without the mode
+        yield
+        return
+    try:
+        yield
+    finally:
+        torch.set_flush_denormal(False)
 
 
 def _check_time_limit(time_limit_s) -> None:
