@@ -13,8 +13,9 @@ from icee_bo.distances import add_level_mismatch
 
 __all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch", "key_softmax", "WEIGHT_FLOOR"]
 
-# attention weights below e^-60 of a query's largest are raised to that: far keys' weights would otherwise
-# underflow into denormal floats, which x86 computes many times slower (issue 20)
+# the first stage's attention weights below e^-60 of a query's largest are raised to that: over 10^5 and more
+# candidates, far keys' weights would otherwise underflow into denormal floats, which x86 computes many times
+# slower (issue 20; the cascade 1.26x faster at N = 100,000, benchmarks/results/speed/weight-floor.md)
 WEIGHT_FLOOR = 60.0
 
 
@@ -103,7 +104,11 @@ class DistanceAttention(nn.Module):
             logits = q_aug.float() @ k_aug.float().transpose(-1, -2)  # (S, h, Q, K)
             if mismatch is not None:  # the null key has no position: no mismatch
                 logits = logits - s * F.pad(mismatch, (1, 0))
-            out = key_softmax(logits, key_mask) @ v.float()  # (S, h, Q, dh)
+            if key_mask is not None:
+                logits = logits + key_mask
+            # a plain softmax: along real campaigns at N = 1,024 these weights rarely reach denormals, and the
+            # floor of key_softmax cost 2-9% there (benchmarks/results/speed/weight-floor.md)
+            out = torch.softmax(logits, dim=-1) @ v.float()  # (S, h, Q, dh)
         return self.o(out.transpose(1, 2).reshape(S, Q, w))
 
 
