@@ -76,19 +76,24 @@ def _additive(x1, x2, ls, matern, cat, active) -> torch.Tensor:
     """``(B, N, M)`` unit-variance additive kernels: the mean over active dimensions of each dimension's
     correlation (``matern`` ``(B,)``: Matérn-5/2 rows, else RBF; a categorical dimension's squared
     distance is ``1 / lengthscale^2`` on a level mismatch, 0 on a match)."""
-    r2 = ((x1 / ls).unsqueeze(2) - (x2 / ls).unsqueeze(1)).square_()  # (B, N, M, D)
-    if cat is not None and bool(cat.any()):
-        c = cat.view(cat.shape[0], 1, 1, -1)
-        mism = (x1.unsqueeze(2) != x2.unsqueeze(1)).to(torch.float64) / ls.unsqueeze(1).square()
-        r2 = torch.where(c, mism, r2)
-    k = torch.empty_like(r2)
-    for is_matern in (False, True):
-        rows = matern == is_matern
-        if bool(rows.any()):
-            k[rows] = _family(r2[rows], is_matern)
-    w = torch.ones(x1.shape[0], x1.shape[2], dtype=torch.float64) if active is None else active.to(torch.float64)
+    B, D = x1.shape[0], x1.shape[2]
+    w = torch.ones(B, D, dtype=torch.float64) if active is None else active.to(torch.float64)
     w = w / w.sum(1, keepdim=True).clamp_min(1.0)
-    return (k * w.view(w.shape[0], 1, 1, -1)).sum(-1)
+    out = torch.zeros(B, x1.shape[1], x2.shape[1], dtype=torch.float64)
+    families = [(rows, m) for m in (False, True) if len(rows := (matern == m).nonzero().squeeze(1))]
+    for j in w.ne(0).any(0).nonzero().squeeze(1).tolist():  # one (B, N, M) pass per dimension some row uses
+        a, b = x1[..., j].unsqueeze(2), x2[..., j].unsqueeze(1)
+        r2 = ((a - b) / ls[:, :, j].unsqueeze(2)).square_()
+        if cat is not None and bool(cat[:, j].any()):
+            mism = (a != b).to(torch.float64) / ls[:, :, j].unsqueeze(2).square()
+            r2 = torch.where(cat[:, j].view(-1, 1, 1), mism, r2)
+        for rows, is_matern in families:
+            k = _family(r2 if len(rows) == B else r2[rows], is_matern).mul_(w[rows, j].view(-1, 1, 1))
+            if len(rows) == B:
+                out += k
+            else:
+                out.index_add_(0, rows, k)
+    return out
 
 
 def robust_cholesky(K: torch.Tensor, max_tries: int = 6) -> torch.Tensor:
