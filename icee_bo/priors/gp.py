@@ -17,6 +17,7 @@ import torch
 
 from icee_bo.errors import ConfigError
 from icee_bo.priors.kernels import KERNELS, kernel_matrix, robust_cholesky
+from icee_bo.priors.transforms import bowl_mean, input_warp, log_uniform, output_warp
 
 __all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix", "KERNELS"]
 
@@ -197,11 +198,6 @@ class TaskBatch:
         return TaskBatch(**{f.name: cat(f.name) for f in dataclasses.fields(TaskBatch)})
 
 
-def _log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Tensor:
-    u = torch.rand(shape, generator=gen, dtype=torch.float64)
-    return torch.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
-
-
 def _candidates(design: str, n: int, d: int, gen: torch.Generator,
                 categorical_prob: float = 0.0) -> tuple[torch.Tensor, torch.Tensor | None]:
     """``(n, d)`` candidates of one task and its ``(d,)`` categorical flags (None: none)."""
@@ -223,26 +219,6 @@ def _candidates(design: str, n: int, d: int, gen: torch.Generator,
     m = max(2, math.ceil(n ** (1.0 / d)))
     cells = torch.randint(0, m, (n, d), generator=gen)
     return cells.to(torch.float64) / (m - 1), None
-
-
-def monotone_warp(f: torch.Tensor, y: torch.Tensor, a: torch.Tensor, b: torch.Tensor):
-    """Kumaraswamy-CDF warp of each row, after scaling by the row's range (of ``f`` and ``y`` together).
-
-    Args:
-        f, y: ``(B, N)`` noise-free and observed values; a, b: ``(B, 1)`` positive shapes.
-
-    Returns:
-        The warped ``(f, y)``, both strictly increasing functions of the inputs, in [0, 1].
-    """
-    lo = torch.minimum(f.min(1, keepdim=True).values, y.min(1, keepdim=True).values)
-    hi = torch.maximum(f.max(1, keepdim=True).values, y.max(1, keepdim=True).values)
-    span = (hi - lo).clamp_min(1e-12)
-
-    def w(v):
-        u = ((v - lo) / span).clamp(1e-9, 1 - 1e-9)
-        return 1 - (1 - u**a) ** b
-
-    return w(f), w(y)
 
 
 def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Generator) -> TaskBatch:
@@ -269,15 +245,15 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     d, kernel, x, cat = _draw_designs(cfg, batch_size, n, gen)
     active = torch.arange(cfg.pad_to).unsqueeze(0) < d.unsqueeze(1)
     lengthscale, outputscale = _draw_scales(cfg, d, active, gen)
-    latent = _input_warp(cfg, x, active, cat, gen)
+    latent = input_warp(cfg, x, active, cat, gen)
     cat_or_none = cat if bool(cat.any()) else None
     f, exact = _draw_functions(cfg, x if latent is None else latent, active, lengthscale, outputscale, kernel,
                                cat_or_none, gen)
-    mean = _bowl_mean(cfg, x if latent is None else latent, lengthscale, outputscale, cat, gen)
+    mean = bowl_mean(cfg, x if latent is None else latent, lengthscale, outputscale, cat, gen)
     if mean is not None:
         f = f + mean
     y, noise_std = _observe(cfg, f, outputscale, exact, gen)
-    f, y, warped = _output_warp(cfg, f, y, gen)
+    f, y, warped = output_warp(cfg, f, y, gen)
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
         outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
@@ -309,28 +285,15 @@ def _draw_designs(cfg: GPPriorConfig, B: int, n: int, gen: torch.Generator):
 def _draw_scales(cfg: GPPriorConfig, d: torch.Tensor, active: torch.Tensor, gen: torch.Generator):
     """Lengthscales ``(B, D)`` (inf on inactive dimensions, x1000 on irrelevant ones) and output scales ``(B,)``."""
     B, D = active.shape
-    base = _log_uniform(*cfg.lengthscale_range, (B, 1), gen) * d.to(torch.float64).sqrt().unsqueeze(1)
-    spread = _log_uniform(1.0 / cfg.lengthscale_spread, cfg.lengthscale_spread, (B, D), gen)
+    base = log_uniform(*cfg.lengthscale_range, (B, 1), gen) * d.to(torch.float64).sqrt().unsqueeze(1)
+    spread = log_uniform(1.0 / cfg.lengthscale_spread, cfg.lengthscale_spread, (B, D), gen)
     if cfg.irrelevant_prob > 0:  # each extra option draws nothing when off: old data streams are unchanged
         irrelevant = (torch.rand(B, D, generator=gen) < cfg.irrelevant_prob) & active
         keep = torch.randint(0, D, (B,), generator=gen) % d  # one relevant dimension per task at least
         irrelevant[torch.arange(B), keep] = False
         spread = torch.where(irrelevant, spread * 1000.0, spread)
     lengthscale = torch.where(active, base * spread, torch.full_like(spread, math.inf))
-    return lengthscale, _log_uniform(*cfg.outputscale_range, (B,), gen)
-
-
-def _input_warp(cfg: GPPriorConfig, x: torch.Tensor, active: torch.Tensor, cat: torch.Tensor,
-                gen: torch.Generator) -> torch.Tensor | None:
-    """The latent inputs the GP sees (a Kumaraswamy warp of some continuous dimensions), or None."""
-    if cfg.input_warp_prob <= 0:
-        return None
-    B, _, D = x.shape
-    warp_dim = (torch.rand(B, 1, D, generator=gen) < cfg.input_warp_prob)
-    ia = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
-    ib = _log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
-    u = x.clamp(1e-9, 1 - 1e-9)
-    return torch.where(warp_dim & (active & ~cat).unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
+    return lengthscale, log_uniform(*cfg.outputscale_range, (B,), gen)
 
 
 def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, kernel, cat, gen: torch.Generator):
@@ -355,30 +318,13 @@ def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, ke
     return f, exact
 
 
-def _bowl_mean(cfg: GPPriorConfig, xk: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor,
-               cat: torch.Tensor, gen: torch.Generator) -> torch.Tensor | None:
-    """The known prior mean ``(B, N)`` of the tasks with a bowl (zero on the others), or None; see ``bowl_prob``."""
-    if cfg.bowl_prob <= 0:  # draws nothing when off: old data streams are unchanged
-        return None
-    B, _, D = xk.shape
-    has = torch.rand(B, generator=gen) < cfg.bowl_prob
-    centre = -0.5 + 2.0 * torch.rand(B, 1, D, generator=gen, dtype=torch.float64)
-    longest = cfg.lengthscale_range[1] * math.sqrt(cfg.pad_to) * cfg.lengthscale_spread * (1 + 1e-9)
-    relevant = (lengthscale <= longest) & ~cat  # active, not made irrelevant, and ordered
-    w = torch.where(relevant, _log_uniform(0.1, 1.0, (B, D), gen), 0.0)
-    w = w / w.sum(1, keepdim=True).clamp_min(1e-12)
-    amp = _log_uniform(*cfg.bowl_amplitude, (B,), gen) * outputscale.sqrt()
-    bowl = (w.unsqueeze(1) * (xk.double() - centre).square()).sum(-1)  # (B, N)
-    return torch.where(has, amp, 0.0).unsqueeze(1) * bowl
-
-
 def _observe(cfg: GPPriorConfig, f: torch.Tensor, outputscale: torch.Tensor, exact: torch.Tensor,
              gen: torch.Generator):
     """Observed values ``y = f + noise`` (Gaussian, or Student-t on some tasks, which clears their
     ``exact`` flag in place) and the noise standard deviations ``(B,)``."""
     B, n = f.shape
     noisy = torch.rand(B, generator=gen) < cfg.noise_prob
-    noise_std = torch.where(noisy, _log_uniform(*cfg.noise_range, (B,), gen) * outputscale.sqrt(), 0.0)
+    noise_std = torch.where(noisy, log_uniform(*cfg.noise_range, (B,), gen) * outputscale.sqrt(), 0.0)
     eps = torch.randn(B, n, generator=gen, dtype=torch.float64)
     if cfg.heavy_noise_prob > 0:
         heavy = noisy & (torch.rand(B, generator=gen) < cfg.heavy_noise_prob)
@@ -388,20 +334,6 @@ def _observe(cfg: GPPriorConfig, f: torch.Tensor, outputscale: torch.Tensor, exa
         eps = torch.where(heavy.unsqueeze(1), t3, eps)
         exact &= ~heavy
     return f + noise_std.unsqueeze(1) * eps, noise_std
-
-
-def _output_warp(cfg: GPPriorConfig, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
-    """``f`` and ``y`` through a monotone warp on some tasks, and which ``(B,)``."""
-    B = f.shape[0]
-    warped = torch.zeros(B, dtype=torch.bool)
-    if cfg.warp_prob > 0:  # draws nothing otherwise, so warp-free data streams are unchanged
-        warped = torch.rand(B, generator=gen) < cfg.warp_prob
-        a = _log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
-        b = _log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
-        f_w, y_w = monotone_warp(f, y, a, b)
-        f = torch.where(warped.unsqueeze(1), f_w, f)
-        y = torch.where(warped.unsqueeze(1), y_w, y)
-    return f, y, warped
 
 
 class GPPrior:

@@ -113,8 +113,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     run = start_run(cfg, out, resume, device, progress, _Objective)
     autocast = lambda: _autocast(run.dev, bf16)
     interrupted, final_record = False, None
-    with ExitStack() as stack:
-        stack.enter_context(flush_denormals())
+    with ExitStack() as stack, flush_denormals():
         stop_signal = stack.enter_context(sigterm_flag(run.rank == 0))
         log = stack.enter_context(closing(Progress(run, progress)))
         last_checkpoint = time.time()

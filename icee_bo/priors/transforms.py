@@ -1,0 +1,84 @@
+"""What a task of the GP prior is beyond its GP draw: input warps of its coordinates, a known bowl-shaped
+prior mean, and a monotone warp of its values (:class:`~icee_bo.priors.gp.GPPriorConfig` describes each), and
+the log-uniform draws they share with the prior's scales.
+
+Each function takes its draws from ``gen`` only when its option is on, so data streams without it are unchanged.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+__all__ = ["log_uniform", "monotone_warp", "input_warp", "bowl_mean", "output_warp"]
+
+
+def log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Tensor:
+    """float64 draws of ``shape``, log-uniform in ``[lo, hi]``."""
+    u = torch.rand(shape, generator=gen, dtype=torch.float64)
+    return torch.exp(math.log(lo) + u * (math.log(hi) - math.log(lo)))
+
+
+def monotone_warp(f: torch.Tensor, y: torch.Tensor, a: torch.Tensor, b: torch.Tensor):
+    """Kumaraswamy-CDF warp of each row, after scaling by the row's range (of ``f`` and ``y`` together).
+
+    Args:
+        f, y: ``(B, N)`` noise-free and observed values; a, b: ``(B, 1)`` positive shapes.
+
+    Returns:
+        The warped ``(f, y)``, both strictly increasing functions of the inputs, in [0, 1].
+    """
+    lo = torch.minimum(f.min(1, keepdim=True).values, y.min(1, keepdim=True).values)
+    hi = torch.maximum(f.max(1, keepdim=True).values, y.max(1, keepdim=True).values)
+    span = (hi - lo).clamp_min(1e-12)
+
+    def w(v):
+        u = ((v - lo) / span).clamp(1e-9, 1 - 1e-9)
+        return 1 - (1 - u**a) ** b
+
+    return w(f), w(y)
+
+
+def input_warp(cfg, x: torch.Tensor, active: torch.Tensor, cat: torch.Tensor,
+                gen: torch.Generator) -> torch.Tensor | None:
+    """The latent inputs the GP sees (a Kumaraswamy warp of some continuous dimensions), or None."""
+    if cfg.input_warp_prob <= 0:
+        return None
+    B, _, D = x.shape
+    warp_dim = (torch.rand(B, 1, D, generator=gen) < cfg.input_warp_prob)
+    ia = log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
+    ib = log_uniform(1 / cfg.input_warp_strength, cfg.input_warp_strength, (B, 1, D), gen)
+    u = x.clamp(1e-9, 1 - 1e-9)
+    return torch.where(warp_dim & (active & ~cat).unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
+
+
+def bowl_mean(cfg, xk: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor,
+               cat: torch.Tensor, gen: torch.Generator) -> torch.Tensor | None:
+    """The known prior mean ``(B, N)`` of the tasks with a bowl (zero on the others), or None; see ``bowl_prob``."""
+    if cfg.bowl_prob <= 0:  # draws nothing when off: old data streams are unchanged
+        return None
+    B, _, D = xk.shape
+    has = torch.rand(B, generator=gen) < cfg.bowl_prob
+    centre = -0.5 + 2.0 * torch.rand(B, 1, D, generator=gen, dtype=torch.float64)
+    longest = cfg.lengthscale_range[1] * math.sqrt(cfg.pad_to) * cfg.lengthscale_spread * (1 + 1e-9)
+    relevant = (lengthscale <= longest) & ~cat  # active, not made irrelevant, and ordered
+    w = torch.where(relevant, log_uniform(0.1, 1.0, (B, D), gen), 0.0)
+    w = w / w.sum(1, keepdim=True).clamp_min(1e-12)
+    amp = log_uniform(*cfg.bowl_amplitude, (B,), gen) * outputscale.sqrt()
+    bowl = (w.unsqueeze(1) * (xk.double() - centre).square()).sum(-1)  # (B, N)
+    return torch.where(has, amp, 0.0).unsqueeze(1) * bowl
+
+
+def output_warp(cfg, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
+    """``f`` and ``y`` through a monotone warp on some tasks, and which ``(B,)``."""
+    B = f.shape[0]
+    warped = torch.zeros(B, dtype=torch.bool)
+    if cfg.warp_prob > 0:  # draws nothing otherwise, so warp-free data streams are unchanged
+        warped = torch.rand(B, generator=gen) < cfg.warp_prob
+        a = log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
+        b = log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
+        f_w, y_w = monotone_warp(f, y, a, b)
+        f = torch.where(warped.unsqueeze(1), f_w, f)
+        y = torch.where(warped.unsqueeze(1), y_w, y)
+    return f, y, warped
