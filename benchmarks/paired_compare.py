@@ -1,6 +1,6 @@
 """Paired comparison of (model, acquisition) configurations, run by run, on the scoreboard's runs.
 
-    python benchmarks/paired_compare.py REF=MODEL:ACQ A=MODEL:ACQ [B=...] [--suites ...] [--full]
+    python benchmarks/paired_compare.py REF=MODEL:ACQ A=MODEL:ACQ [B=...] [--suites ...] [--full] [--by-function]
 
 The scoreboard's ratio of mean regrets is dominated by a few runs that end far from the optimum, so
 a 30% difference between two models can be noise. Here each configuration is set against the first
@@ -31,12 +31,48 @@ def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool) ->
     return {k: (v[method]["n"], v[method]["scale_free"]) for k, v in pairs.items()}
 
 
+def _log_ratios(ref: dict, mine: dict, keys: list, budget: int) -> np.ndarray:
+    """Per run of ``keys``: log of the regret ratio mine / ref after ``budget`` evaluations, each floored at half a
+    candidate."""
+    out = []
+    for k in keys:
+        n, cur_ref = ref[k]
+        floor = 0.5 / n
+        at = lambda c: max(c[min(budget, len(c)) - 1], floor)
+        out.append(math.log(at(mine[k][1]) / at(cur_ref)))
+    return np.array(out)
+
+
+def _by_function(runs: dict, parsed: list, entry) -> None:
+    """Per function (the task name up to its ``-n<N>`` part), each configuration against the first: the
+    geometric mean of the regret ratio at each budget, functions ordered by the first comparison's mean."""
+    ref_label = parsed[0][0]
+    ref = runs[ref_label][entry.name]
+    budgets = entry.report_budgets()
+    print(f"\n{entry.name}, per function: regret / {ref_label}'s at " + " / ".join(map(str, budgets)) + "\n")
+    print("| function | runs | " + " | ".join(label for label, _, _ in parsed[1:]) + " |")
+    print("|---|---|" + "---|" * (len(parsed) - 1))
+    rows = []
+    for name in sorted({k[0].split("-n")[0] for k in ref}):
+        cells, order = [], None
+        for label, _, _ in parsed[1:]:
+            mine = runs[label][entry.name]
+            keys = [k for k in ref if k in mine and k[0].split("-n")[0] == name]
+            means = [math.exp(float(_log_ratios(ref, mine, keys, b).mean())) for b in budgets] if keys else []
+            order = order if order is not None else (float(np.mean(np.log(means))) if means else 0.0)
+            cells.append(" / ".join(f"{m:.2f}" for m in means) if means else "-")
+        rows.append((order, f"| {name} | {len(keys)} | " + " | ".join(cells) + " |"))
+    for _, row in sorted(rows, reverse=True):
+        print(row)
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("configs", nargs="+", help="LABEL=MODEL:ACQUISITION; the first is the reference")
     p.add_argument("--suites", nargs="+", default=["synthetic", "gp-d2", "gp-d4", "gp-d8"])
     p.add_argument("--full", action="store_true")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
+    p.add_argument("--by-function", action="store_true", help="also a per-function table of each suite")
     a = p.parse_args(argv)
     root = Path(a.root)
     parsed = []
@@ -59,13 +95,7 @@ def main(argv=None) -> int:
                 if not keys:
                     cells.append("not run")
                     continue
-                lr = []
-                for k in keys:
-                    n, cur_ref = ref[k]
-                    floor = 0.5 / n
-                    at = lambda c: max(c[min(b, len(c)) - 1], floor)
-                    lr.append(math.log(at(mine[k][1]) / at(cur_ref)))
-                lr = np.array(lr)
+                lr = _log_ratios(ref, mine, keys, b)
                 every.extend(lr.tolist())
                 se = lr.std(ddof=1) / math.sqrt(len(lr)) if len(lr) > 1 else math.inf
                 m = lr.mean()
@@ -73,6 +103,9 @@ def main(argv=None) -> int:
                              f"{int((lr < 0).sum())}-{int((lr > 0).sum())}")
         total = f"{math.exp(float(np.mean(every))):.2f}" if every else "-"
         print(f"| {label} | " + " | ".join(cells) + f" | {total} |")
+    if a.by_function:
+        for e in entries:
+            _by_function(runs, parsed, e)
     return 0
 
 
