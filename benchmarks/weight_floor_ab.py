@@ -31,10 +31,6 @@ def _plain(logits, key_mask=None):
     return torch.softmax(logits if key_mask is None else logits + key_mask, dim=-1)
 
 
-def _floored(logits, key_mask=None):
-    return attention.key_softmax(logits, key_mask)
-
-
 class _Softmax:
     """``torch`` for the full model's attention module, with a chosen softmax."""
 
@@ -46,9 +42,9 @@ class _Softmax:
 
 
 def _full_model_floor(logits, dim):
-    # key_softmax's floor (the key mask is already added there), with the real torch: attention.torch is patched
-    floor = logits.detach().amax(-1, keepdim=True) - attention.WEIGHT_FLOOR
-    return torch.softmax(torch.clamp(logits, min=floor), dim=dim)
+    # key_softmax, with the real torch.softmax (the full model's attention module sees a patched torch; the key
+    # mask is already added there)
+    return torch.softmax(attention.floor_logits(logits), dim=dim)
 
 
 WHERE = {"full": ("full",), "first-stage": ("first",), "both": ("full", "first")}

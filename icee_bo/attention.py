@@ -11,7 +11,7 @@ from torch import nn
 
 from icee_bo.distances import add_level_mismatch
 
-__all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch", "key_softmax", "WEIGHT_FLOOR"]
+__all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch", "key_softmax", "floor_logits", "WEIGHT_FLOOR"]
 
 # the first stage's attention weights below e^-60 of a query's largest are raised to that: over 10^5 and more
 # candidates, far keys' weights would otherwise underflow into denormal floats, which x86 computes many times
@@ -19,20 +19,22 @@ __all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch", "key_so
 WEIGHT_FLOOR = 60.0
 
 
-def key_softmax(logits: torch.Tensor, key_mask: torch.Tensor | None = None) -> torch.Tensor:
-    """Softmax over the last (key) dimension with every logit at most :data:`WEIGHT_FLOOR` below its row's
-    largest, and masked keys (``key_mask`` -inf) at exactly 0.
-
-    Args:
-        logits: ``(..., K)``; key_mask: additive ``0`` / ``-inf`` mask broadcastable to ``logits``, or None.
-    """
+def floor_logits(logits: torch.Tensor, key_mask: torch.Tensor | None = None) -> torch.Tensor:
+    """``logits`` ``(..., K)`` with the key mask added (additive ``0`` / ``-inf``, broadcastable, or None) and every
+    unmasked logit at most :data:`WEIGHT_FLOOR` below its row's largest; masked keys stay at -inf."""
     if key_mask is not None:
         logits = logits + key_mask
     floor = logits.detach().amax(-1, keepdim=True) - WEIGHT_FLOOR
     logits = torch.clamp(logits, min=floor)
     if key_mask is not None:
         logits = logits + key_mask  # the clamp raised masked keys to the floor: back to -inf
-    return torch.softmax(logits, dim=-1)
+    return logits
+
+
+def key_softmax(logits: torch.Tensor, key_mask: torch.Tensor | None = None) -> torch.Tensor:
+    """Softmax over the last (key) dimension of :func:`floor_logits`: no weight underflows below e^-60 of its
+    row's largest, and masked keys get exactly 0."""
+    return torch.softmax(floor_logits(logits, key_mask), dim=-1)
 
 
 class MLP(nn.Module):

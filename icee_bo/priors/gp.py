@@ -244,12 +244,12 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     # the draws come in a fixed order from ``gen``: each helper below takes its share in turn
     d, kernel, x, cat = _draw_designs(cfg, batch_size, n, gen)
     active = torch.arange(cfg.pad_to).unsqueeze(0) < d.unsqueeze(1)
-    lengthscale, outputscale = _draw_scales(cfg, d, active, gen)
+    lengthscale, outputscale, relevant = _draw_scales(cfg, d, active, gen)
     latent = input_warp(cfg, x, active, cat, gen)
     cat_or_none = cat if bool(cat.any()) else None
     f, exact = _draw_functions(cfg, x if latent is None else latent, active, lengthscale, outputscale, kernel,
                                cat_or_none, gen)
-    mean = bowl_mean(cfg, x if latent is None else latent, lengthscale, outputscale, cat, gen)
+    mean = bowl_mean(cfg, x if latent is None else latent, relevant & ~cat, outputscale, gen)
     if mean is not None:
         f = f + mean
     y, noise_std = _observe(cfg, f, outputscale, exact, gen)
@@ -283,8 +283,10 @@ def _draw_designs(cfg: GPPriorConfig, B: int, n: int, gen: torch.Generator):
 
 
 def _draw_scales(cfg: GPPriorConfig, d: torch.Tensor, active: torch.Tensor, gen: torch.Generator):
-    """Lengthscales ``(B, D)`` (inf on inactive dimensions, x1000 on irrelevant ones) and output scales ``(B,)``."""
+    """Lengthscales ``(B, D)`` (inf on inactive dimensions, x1000 on irrelevant ones), output scales ``(B,)`` and
+    the ``(B, D)`` relevant dimensions (active and not made irrelevant)."""
     B, D = active.shape
+    irrelevant = torch.zeros(B, D, dtype=torch.bool)
     base = log_uniform(*cfg.lengthscale_range, (B, 1), gen) * d.to(torch.float64).sqrt().unsqueeze(1)
     spread = log_uniform(1.0 / cfg.lengthscale_spread, cfg.lengthscale_spread, (B, D), gen)
     if cfg.irrelevant_prob > 0:  # each extra option draws nothing when off: old data streams are unchanged
@@ -293,7 +295,7 @@ def _draw_scales(cfg: GPPriorConfig, d: torch.Tensor, active: torch.Tensor, gen:
         irrelevant[torch.arange(B), keep] = False
         spread = torch.where(irrelevant, spread * 1000.0, spread)
     lengthscale = torch.where(active, base * spread, torch.full_like(spread, math.inf))
-    return lengthscale, log_uniform(*cfg.outputscale_range, (B,), gen)
+    return lengthscale, log_uniform(*cfg.outputscale_range, (B,), gen), active & ~irrelevant
 
 
 def _draw_functions(cfg: GPPriorConfig, xk, active, lengthscale, outputscale, kernel, cat, gen: torch.Generator):

@@ -53,17 +53,16 @@ def input_warp(cfg, x: torch.Tensor, active: torch.Tensor, cat: torch.Tensor,
     return torch.where(warp_dim & (active & ~cat).unsqueeze(1), 1 - (1 - u**ia) ** ib, x)
 
 
-def bowl_mean(cfg, xk: torch.Tensor, lengthscale: torch.Tensor, outputscale: torch.Tensor,
-               cat: torch.Tensor, gen: torch.Generator) -> torch.Tensor | None:
-    """The known prior mean ``(B, N)`` of the tasks with a bowl (zero on the others), or None; see ``bowl_prob``."""
+def bowl_mean(cfg, xk: torch.Tensor, along: torch.Tensor, outputscale: torch.Tensor,
+              gen: torch.Generator) -> torch.Tensor | None:
+    """The known prior mean ``(B, N)`` of the tasks with a bowl (zero on the others), or None; see ``bowl_prob``.
+    ``along`` ``(B, D)``: the dimensions the bowl curves along (relevant and ordered)."""
     if cfg.bowl_prob <= 0:  # draws nothing when off: old data streams are unchanged
         return None
     B, _, D = xk.shape
     has = torch.rand(B, generator=gen) < cfg.bowl_prob
     centre = -0.5 + 2.0 * torch.rand(B, 1, D, generator=gen, dtype=torch.float64)
-    longest = cfg.lengthscale_range[1] * math.sqrt(cfg.pad_to) * cfg.lengthscale_spread * (1 + 1e-9)
-    relevant = (lengthscale <= longest) & ~cat  # active, not made irrelevant, and ordered
-    w = torch.where(relevant, log_uniform(0.1, 1.0, (B, D), gen), 0.0)
+    w = torch.where(along, log_uniform(0.1, 1.0, (B, D), gen), 0.0)
     w = w / w.sum(1, keepdim=True).clamp_min(1e-12)
     amp = log_uniform(*cfg.bowl_amplitude, (B,), gen) * outputscale.sqrt()
     bowl = (w.unsqueeze(1) * (xk.double() - centre).square()).sum(-1)  # (B, N)

@@ -30,8 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
-import contextlib
-from contextlib import ExitStack, closing
+from contextlib import ExitStack, closing, contextmanager
 from pathlib import Path
 
 import torch
@@ -148,14 +147,14 @@ def _flushing_denormals() -> bool:
     return float(torch.tensor(1e-30) * torch.tensor(1e-10)) == 0.0
 
 
-@contextlib.contextmanager
+@contextmanager
 def flush_denormals():
     """Run the block with denormal floats flushed to zero on this thread (``torch.set_flush_denormal``),
     restoring the previous setting after.
 
-    The model's softmax keeps attention weights out of the denormal range
-    (:func:`icee_bo.attention.key_softmax`), but the backward pass still makes some, and x86 arithmetic on
-    them is many times slower: flushing them is 1.1x a training step (``benchmarks/train_throughput.py``).
+    Attention weights of far keys underflow into denormal floats, forward and backward (only the first stage
+    floors its weights, :func:`icee_bo.attention.key_softmax`), and x86 arithmetic on them is many times
+    slower: flushing them is 1.07-1.21x a training step (``benchmarks/results/speed/training.md``).
     """
     before = _flushing_denormals()
     if before or not torch.set_flush_denormal(True):  # already on, or a CPU without the mode
