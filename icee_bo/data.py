@@ -11,8 +11,8 @@ Dense targets, per query candidate ``a`` of a history ``H`` with incumbent ``y*`
 
 * ``target``: the counterfactual return-to-go ``1[y(a) < y*]`` (``targets="sampled"``),
   or its exact posterior expectation ``PI(a | H, θ)`` under the task's true
-  hyperparameters θ (``targets="exact"``, GP tasks without output warp only; the others
-  keep the sampled label). Both have the same expectation given ``H``; the exact one has
+  hyperparameters θ (``targets="exact"``, GP tasks, also under an output warp, which keeps the
+  values' order: the PI of the unwarped values; the others keep the sampled label). Both have the same expectation given ``H``; the exact one has
   far less variance (Rao-Blackwellisation).
 * ``improvement``: the graded return-to-go ``max(0, y* - y(a))`` (or its exact expectation,
   ``EI(a | H, θ)``) in units of the history's standard deviation
@@ -100,8 +100,13 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
     inc = incumbent.reshape(S).double()
     target = improvement_targets(y_q, inc)
     gain = (inc.unsqueeze(1) - y_q).clamp_min(0.0)
-    if exact and bool(tasks.exact.any()):
+    pi_exact = tasks.exact if tasks.pi_exact is None else tasks.pi_exact
+    if exact and bool(pi_exact.any()):
         rep = lambda v: v.unsqueeze(1).expand(B, P, *v.shape[1:]).reshape(S, *v.shape[1:])
+        yh_gp, inc_gp = yh, inc
+        if tasks.y_unwarped is not None:  # the GP's own values: the warp kept their order, so PI is theirs
+            yh_gp = tasks.y_unwarped.unsqueeze(1).expand(B, P, -1).gather(-1, hist_idx).reshape(S, -1)
+            inc_gp = torch.where(valid, yh_gp.double(), math.inf).min(-1).values
         if tasks.latent is not None:  # the kernel's own coordinates (after the input warp)
             D = tasks.latent.shape[-1]
             lat = tasks.latent.unsqueeze(1).expand(B, P, -1, D)
@@ -112,13 +117,13 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
             m = tasks.mean.unsqueeze(1).expand(B, P, -1)
             m_h = m.gather(-1, hist_idx).reshape(S, -1)
             m_q = m.gather(-1, qi).reshape(S, Q)
-        mean, var = posterior_predictive(xh, yh - m_h, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
+        mean, var = posterior_predictive(xh, yh_gp - m_h, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
                                          rep(tasks.kernel), rep(tasks.noise_std),
                                          None if tasks.cat is None else rep(tasks.cat))
         mean = mean + m_q
-        pi, ei = exact_expected_improvement(mean, var, inc)
+        pi, ei = exact_expected_improvement(mean, var, inc_gp)
         use = rep(tasks.exact).unsqueeze(1)
-        target, gain = torch.where(use, pi, target), torch.where(use, ei, gain)
+        target, gain = torch.where(rep(pi_exact).unsqueeze(1), pi, target), torch.where(use, ei, gain)
         centre, spread = torch.where(use, mean, y_q), torch.where(use, var.sqrt(), 0.0)
         exact_rows = use.squeeze(1)
     else:

@@ -51,11 +51,42 @@ def test_exact_targets_have_the_expectation_of_the_sampled_labels():
     assert var_e < var_s  # Rao-Blackwellised: same mean, less variance
 
 
-def test_warped_tasks_fall_back_to_sampled_labels():
-    cfg = TrainConfig(prior=GPPriorConfig(d_min=1, d_max=2, warp_prob=1.0), model=ModelConfig(ei_head=True),
-                      targets="exact", batch_size=8, queries=32, n_range=(64, 80), t_max=10)
-    b = make_batch(cfg, 0)
-    assert not b.exact.any() and set(b.target.unique().tolist()) <= {0.0, 1.0}
+@pytest.mark.parametrize("warp", [dict(warp_prob=1.0), dict(tail_warp_prob=1.0), dict(warp_prob=1.0, tail_warp_prob=1.0)],
+                         ids=["kumaraswamy", "tail", "both"])
+def test_warped_tasks_keep_exact_pi_labels_and_sample_the_rest(warp):
+    # an increasing warp keeps which values improve: the PI label is the unwarped GP's exact PI (so it is
+    # the sampled labels' expectation), while EI and the predictive labels fall back to the sampled ones
+    prior = GPPriorConfig(d_min=1, d_max=3, noise_prob=0.3, **warp)
+    base = TrainConfig(prior=prior, model=ModelConfig(ei_head=True), batch_size=16, queries=64,
+                       n_range=(128, 160), t_max=20)
+    ex = dataclasses.replace(base, targets="exact")
+    s = [make_batch(base, k) for k in range(12)]
+    e = [make_batch(ex, k) for k in range(12)]
+    assert not any(b.exact.any() for b in e)
+    assert all(torch.equal(bs.improvement, be.improvement) for bs, be in zip(s, e))
+    pi = torch.cat([b.target[b.q_valid] for b in e])
+    assert ((pi > 0.01) & (pi < 0.99)).float().mean() > 0.2  # graded, not 0/1 labels
+    diff = torch.cat([torch.where(bs.q_valid, bs.target - be.target, 0.0).sum(1) / bs.q_valid.sum(1)
+                      for bs, be in zip(s, e)])
+    assert abs(float(diff.mean())) < 4 * float(diff.std()) / math.sqrt(len(diff))
+    assert float(diff.abs().mean()) > 0.0  # the labels did change
+
+
+def test_tail_warp_keeps_the_order_and_makes_heavy_tails_either_way():
+    gen = torch.Generator().manual_seed(5)
+    plain = sample_gp_tasks(GPPriorConfig(d_min=2, d_max=2), 64, 256, torch.Generator().manual_seed(5))
+    tail = sample_gp_tasks(GPPriorConfig(d_min=2, d_max=2, tail_warp_prob=1.0), 64, 256, gen)
+    assert torch.equal(plain.x, tail.x) and not tail.exact.any() and tail.pi_exact.all()
+    assert torch.equal(tail.y_unwarped, plain.y)
+    order = plain.y.argsort(1)
+    # increasing, row by row (up to float32 rounding: values that tie in float32 may differ in float64)
+    assert (tail.y.gather(1, order).diff(dim=1) >= -1e-6 * tail.y.abs().amax(1, keepdim=True)).all()
+    z = (tail.y - tail.y.mean(1, keepdim=True)) / tail.y.std(1, keepdim=True)
+    skew = z.pow(3).mean(1)
+    assert (skew > 1.0).float().mean() > 0.2 and (skew < -1.0).float().mean() > 0.2  # wells and decades
+    assert z.min(1).values.min() < -6  # a narrow well far below the rest, as no Gaussian draw of 256 has
+    zp = (plain.y - plain.y.mean(1, keepdim=True)) / plain.y.std(1, keepdim=True)
+    assert zp.pow(3).mean(1).abs().max() < 1.0 and zp.min() > -5  # the unwarped draws have neither
 
 
 def test_rank_feature_is_invariant_to_increasing_maps():

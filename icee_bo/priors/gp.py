@@ -49,6 +49,11 @@ class GPPriorConfig:
             ``a, b`` log-uniform in ``[1/warp_strength, warp_strength]``; with ``a = b = 1``
             it is the identity. Observed values are warped the same way as ``f``.
         warp_strength: see ``warp_prob`` (>= 1).
+        tail_warp_prob: probability that a task's values pass through ``expm1(lam z) / lam`` of their
+            z-scores (after any ``warp_prob`` warp), ``|lam|`` log-uniform in ``tail_warp_range`` and its
+            sign fair: values spanning decades (``lam > 0``, as Rosenbrock's) or a few narrow, deep wells
+            far below the rest (``lam < 0``, as Ackley's), which a GP's Gaussian values never show.
+        tail_warp_range: see ``tail_warp_prob``.
         irrelevant_prob: per task, each active dimension is irrelevant with this probability
             (its lengthscale is multiplied by 1000, so ``f`` hardly varies along it), as in
             real search spaces where a few hyperparameters matter; at least one stays relevant.
@@ -99,6 +104,8 @@ class GPPriorConfig:
     designs: tuple[str, ...] = DEFAULT_DESIGNS
     warp_prob: float = 0.0
     warp_strength: float = 3.0
+    tail_warp_prob: float = 0.0
+    tail_warp_range: tuple[float, float] = (0.3, 1.2)
     irrelevant_prob: float = 0.0
     input_warp_prob: float = 0.0
     input_warp_strength: float = 3.0
@@ -120,14 +127,15 @@ class GPPriorConfig:
         for k in self.designs:
             if k not in DESIGNS:
                 raise ConfigError(f"Unknown design {k!r}; valid designs are {DESIGNS}")
-        for name in ("lengthscale_range", "outputscale_range", "noise_range", "bowl_amplitude"):
+        for name in ("lengthscale_range", "outputscale_range", "noise_range", "bowl_amplitude", "tail_warp_range"):
             lo, hi = getattr(self, name)
             if not 0 < lo <= hi:
                 raise ConfigError(f"{name} must satisfy 0 < low <= high, got {(lo, hi)}")
         if not 0.0 <= self.noise_prob <= 1.0:
             raise ConfigError(f"noise_prob must be in [0, 1], got {self.noise_prob}")
-        if not 0.0 <= self.warp_prob <= 1.0:
-            raise ConfigError(f"warp_prob must be in [0, 1], got {self.warp_prob}")
+        for name in ("warp_prob", "tail_warp_prob"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         for name in ("warp_strength", "input_warp_strength"):
             if not getattr(self, name) >= 1.0:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
@@ -158,6 +166,12 @@ class TaskBatch:
         exact: ``(B,)`` bool, True where the task is a draw from a GP with exactly these
             hyperparameters (no output warp, Gaussian noise, one kernel), so its posterior
             is known in closed form.
+        y_unwarped: ``(B, N)`` float32 observed values before the output warp, or None when no
+            task is warped (then they are ``y``).
+        pi_exact: ``(B,)`` bool, True where ``y_unwarped`` is a draw from the stated GP: an output
+            warp is strictly increasing and keeps which values improve, so the PI label stays
+            exact (from the posterior of ``y_unwarped``) where the EI and predictive ones do not;
+            None means ``exact``.
         latent: ``(B, N, pad_to)`` float32 coordinates the kernel was evaluated on (``x``
             after the input warp), or None when they equal ``x``.
         cat: ``(B, pad_to)`` bool flags of categorical dimensions (compared by match/mismatch),
@@ -179,6 +193,8 @@ class TaskBatch:
     latent: torch.Tensor | None = None
     cat: torch.Tensor | None = None
     mean: torch.Tensor | None = None
+    y_unwarped: torch.Tensor | None = None
+    pi_exact: torch.Tensor | None = None
 
     @staticmethod
     def concat(parts: list["TaskBatch"]) -> "TaskBatch":
@@ -192,6 +208,8 @@ class TaskBatch:
             if name == "cat":  # a part without categorical dimensions: all False
                 vals = [torch.zeros(p.x.shape[0], p.x.shape[2], dtype=torch.bool) if v is None else v
                         for p, v in zip(parts, vals)]
+            if name in ("y_unwarped", "pi_exact"):  # a part without an output warp: y, exact
+                vals = [(p.y if name == "y_unwarped" else p.exact) if v is None else v for p, v in zip(parts, vals)]
             if name == "mean":  # a part without a prior mean: zero
                 vals = [torch.zeros(p.f.shape, dtype=torch.float64) if v is None else v for p, v in zip(parts, vals)]
             return torch.cat(vals)
@@ -253,11 +271,14 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     if mean is not None:
         f = f + mean
     y, noise_std = _observe(cfg, f, outputscale, exact, gen)
+    y_gp = y
     f, y, warped = output_warp(cfg, f, y, gen)
+    any_warp = bool(warped.any())
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
         outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
         latent=None if latent is None else latent.float(), cat=cat_or_none, mean=mean,
+        y_unwarped=y_gp.float() if any_warp else None, pi_exact=exact.clone() if any_warp else None,
     )
 
 

@@ -11,7 +11,7 @@ import math
 
 import torch
 
-__all__ = ["log_uniform", "monotone_warp", "input_warp", "bowl_mean", "output_warp"]
+__all__ = ["log_uniform", "monotone_warp", "tail_warp", "input_warp", "bowl_mean", "output_warp"]
 
 
 def log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Tensor:
@@ -70,14 +70,45 @@ def bowl_mean(cfg, xk: torch.Tensor, along: torch.Tensor, outputscale: torch.Ten
 
 
 def output_warp(cfg, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
-    """``f`` and ``y`` through a monotone warp on some tasks, and which ``(B,)``."""
+    """``f`` and ``y`` through the monotone output warps (``warp_prob``, ``tail_warp_prob``) on some
+    tasks, and which ``(B,)``. Every warp is strictly increasing, so it keeps the order of the values."""
     B = f.shape[0]
     warped = torch.zeros(B, dtype=torch.bool)
     if cfg.warp_prob > 0:  # draws nothing otherwise, so warp-free data streams are unchanged
-        warped = torch.rand(B, generator=gen) < cfg.warp_prob
+        kum = torch.rand(B, generator=gen) < cfg.warp_prob
         a = log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
         b = log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
         f_w, y_w = monotone_warp(f, y, a, b)
-        f = torch.where(warped.unsqueeze(1), f_w, f)
-        y = torch.where(warped.unsqueeze(1), y_w, y)
+        f = torch.where(kum.unsqueeze(1), f_w, f)
+        y = torch.where(kum.unsqueeze(1), y_w, y)
+        warped |= kum
+    if cfg.tail_warp_prob > 0:  # likewise
+        tail = torch.rand(B, generator=gen) < cfg.tail_warp_prob
+        sign = torch.where(torch.rand(B, 1, generator=gen) < 0.5, -1.0, 1.0).double()
+        lam = sign * log_uniform(*cfg.tail_warp_range, (B, 1), gen)
+        f_w, y_w = tail_warp(f, y, lam)
+        f = torch.where(tail.unsqueeze(1), f_w, f)
+        y = torch.where(tail.unsqueeze(1), y_w, y)
+        warped |= tail
     return f, y, warped
+
+
+def tail_warp(f: torch.Tensor, y: torch.Tensor, lam: torch.Tensor):
+    """``expm1(lam z) / lam`` of each row's z-scores ``z`` (by the mean and deviation of ``f``): a heavy
+    upper tail for ``lam > 0`` (values spanning decades, as Rosenbrock's), narrow deep wells for
+    ``lam < 0`` (a few values far below the rest, as Ackley's or Shekel's).
+
+    Args:
+        f, y: ``(B, N)`` noise-free and observed values; lam: ``(B, 1)`` float64, non-zero.
+
+    Returns:
+        The warped ``(f, y)`` in the input's dtype, strictly increasing functions of the inputs.
+    """
+    f64 = f.double()
+    mu = f64.mean(1, keepdim=True)
+    sd = f64.std(1, keepdim=True).clamp_min(1e-12)
+
+    def w(v):
+        return (torch.expm1(lam * (v.double() - mu) / sd) / lam).to(v.dtype)
+
+    return w(f), w(y)
