@@ -158,3 +158,20 @@ def test_bowl_prior_adds_a_known_mean_and_leaves_other_streams_unchanged():
     assert torch.equal(plain.x, bowl.x)  # the bowl's draws come after the function's
     assert torch.allclose(bowl.f.double() - bowl.mean, plain.f.double(), atol=1e-5)
     assert (bowl.mean >= 0).all() and (bowl.mean.std(1) > 0).all()
+
+
+def test_bowl_centre_range_moves_the_bowls_minima_inside_and_keeps_the_default_stream():
+    gen = lambda: torch.Generator().manual_seed(4)
+    base = dict(d_min=4, d_max=4, bowl_prob=1.0)
+    old = sample_gp_tasks(GPPriorConfig(**base), 128, 256, gen())
+    same = sample_gp_tasks(GPPriorConfig(**base, bowl_centre_range=(-0.5, 1.5)), 128, 256, gen())
+    inside = sample_gp_tasks(GPPriorConfig(**base, bowl_centre_range=(0.0, 1.0)), 128, 256, gen())
+    assert torch.equal(old.mean, same.mean) and torch.equal(old.f, same.f)
+
+    def face_distance(tb):  # of each bowl's lowest candidate: its distance to the cube's nearest face
+        x = tb.x[torch.arange(128), tb.mean.argmin(1), :4]
+        return torch.minimum(x, 1 - x).amin(1)
+
+    assert float(face_distance(inside).mean()) > 2 * float(face_distance(old).mean())
+    with pytest.raises(Exception, match="bowl_centre_range"):
+        GPPriorConfig(bowl_centre_range=(1.0, 0.0))

@@ -72,13 +72,16 @@ class GPPriorConfig:
 
         bowl_prob: probability that ``f`` has a known, non-zero prior mean: a quadratic bowl
             ``m(z) = A * sum_i w_i (z_i - c_i)^2`` on the kernel's coordinates, with the centre
-            ``c`` uniform in ``[-0.5, 1.5]^d`` (outside the cube it is a global trend towards a
+            ``c`` uniform in ``bowl_centre_range^d`` (outside the cube it is a global trend towards a
             face or corner), weights ``w_i`` log-uniform in ``[0.1, 1]`` (0 on irrelevant and
             categorical dimensions) normalised to sum 1, and amplitude ``A`` log-uniform in
             ``bowl_amplitude`` times ``sqrt(outputscale)``. Test functions such as Rosenbrock, Griewank or Ackley
             are a bowl plus ripples, which a zero-mean GP draw rarely is. The mean is part of
             the task's stated prior (``TaskBatch.mean``), so its posterior stays exact.
         bowl_amplitude: see ``bowl_prob``.
+        bowl_centre_range: see ``bowl_prob``. The default ``(-0.5, 1.5)`` puts the centre outside the cube
+            along some coordinate in all but ``0.5^d`` of the bowls, so their minimum lies on a face; ``(0, 1)``
+            keeps it inside, as where a search space's bounds were set around the optimum.
         categorical_prob: in the ``"table"`` design, each grid dimension is categorical with
             this probability: its levels (codes ``k / (L - 1)``) have no order, and the kernel
             sees only whether two levels match (a mismatch adds ``1 / lengthscale^2`` to the
@@ -115,6 +118,7 @@ class GPPriorConfig:
     d_skew: float = 0.0
     bowl_prob: float = 0.0
     bowl_amplitude: tuple[float, float] = (0.5, 8.0)
+    bowl_centre_range: tuple[float, float] = (-0.5, 1.5)
 
     def __post_init__(self) -> None:
         if not 1 <= self.d_min <= self.d_max <= self.pad_to:
@@ -147,6 +151,8 @@ class GPPriorConfig:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.lengthscale_spread < 1.0:
             raise ConfigError(f"lengthscale_spread must be >= 1, got {self.lengthscale_spread}")
+        if not self.bowl_centre_range[0] <= self.bowl_centre_range[1]:
+            raise ConfigError(f"bowl_centre_range must satisfy low <= high, got {self.bowl_centre_range}")
 
 
 @dataclass

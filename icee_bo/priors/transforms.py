@@ -61,7 +61,8 @@ def bowl_mean(cfg, xk: torch.Tensor, along: torch.Tensor, outputscale: torch.Ten
         return None
     B, _, D = xk.shape
     has = torch.rand(B, generator=gen) < cfg.bowl_prob
-    centre = -0.5 + 2.0 * torch.rand(B, 1, D, generator=gen, dtype=torch.float64)
+    lo, hi = cfg.bowl_centre_range
+    centre = lo + (hi - lo) * torch.rand(B, 1, D, generator=gen, dtype=torch.float64)
     w = torch.where(along, log_uniform(0.1, 1.0, (B, D), gen), 0.0)
     w = w / w.sum(1, keepdim=True).clamp_min(1e-12)
     amp = log_uniform(*cfg.bowl_amplitude, (B,), gen) * outputscale.sqrt()
