@@ -1,7 +1,11 @@
-"""How far from the incumbent each method proposes, by phase of the campaign (issue 18, item 5), from the
-scoreboard's committed runs.
+"""How far from the incumbent (or from the cube's faces) each method proposes, by phase of the campaign
+(issue 18, item 5), from the scoreboard's committed runs.
 
     python benchmarks/late_exploration.py --suite hpobench > benchmarks/results/scoreboard/late-exploration.md
+    python benchmarks/late_exploration.py --suite synthetic --measure face --min-d 3 --configs V7=models/v7-bowl-add:pi
+
+``--measure face``: each proposal's distance to the unit cube's nearest face, per coordinate
+(``min(u, 1 - u)``, mean over the columns; 0.25 for a uniform random point), beside the regret at 10.
 
 For every run of the shipped default (``icee-greedy`` under the default's identity; ``--configs LABEL=MODEL:ACQ``
 adds ICEE checkpoints), GP-EI and TPE: at each
@@ -37,12 +41,19 @@ def _distances(X: np.ndarray, U: np.ndarray, index: np.ndarray, y: np.ndarray):
     return out
 
 
+def _face_distances(U: np.ndarray, index: np.ndarray):
+    """Per step t >= 1: the proposal's mean per-coordinate distance to the nearest face of the unit cube."""
+    return [float(np.minimum(U[i], 1 - U[i]).mean()) for i in index[1:]]
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--suite", default="hpobench")
     p.add_argument("--full", action="store_true", help="every seed (default: the quick form)")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
     p.add_argument("--configs", nargs="*", default=[], help="LABEL=MODEL:ACQUISITION, ICEE checkpoints to add")
+    p.add_argument("--measure", choices=("incumbent", "face"), default="incumbent")
+    p.add_argument("--min-d", type=int, default=1, help="only tasks of at least this many columns")
     a = p.parse_args(argv)
     entry = next(e for e in SCOREBOARD if e.name == a.suite)
     configs = {"default": ("icee-greedy", model_identity(None))}
@@ -60,28 +71,42 @@ def main(argv=None) -> int:
 
     records = [(label_of(r), r) for r in suite_records(Path(a.root), entry, not a.full) if r["status"] == "ok"]
     records = [(k, r) for k, r in records if k is not None]
-    tasks, rows = {}, {m: {ph: [] for ph in PHASES} for m in methods}
+    tasks, rows, regret10 = {}, {m: {ph: [] for ph in PHASES} for m in methods}, {m: [] for m in methods}
     for label, r in records:
         key = repr(sorted(r["spec"].items()))
         if key not in tasks:
             X = np.asarray(make_task(r["spec"]).X, dtype=np.float64)
             tasks[key] = (X, to_unit_cube(X))
         X, U = tasks[key]
-        for t, dist in enumerate(_distances(X, U, np.asarray(r["indices"]), np.asarray(r["y"])), start=1):
+        if X.shape[1] < a.min_d:
+            continue
+        index = np.asarray(r["indices"])
+        dists = _face_distances(U, index) if a.measure == "face" else _distances(X, U, index, np.asarray(r["y"]))
+        regret10[label].append(max(r["scale_free"][min(9, len(index) - 1)], 0.5 / len(X)))
+        for t, dist in enumerate(dists, start=1):
             for lo, hi in PHASES:
                 if lo <= t < hi:
                     rows[label][(lo, hi)].append(dist)
-    print(f"Suite {a.suite} ({'full' if a.full else 'quick'} form): distance of each proposal to the incumbent, "
-          f"mean by phase\n")
-    print("| method | runs | " + " | ".join(f"steps {lo}-{hi - 1}" for lo, hi in PHASES) + " |")
-    print("|---|---|" + "---|" * len(PHASES))
+    what = "the cube's nearest face (per coordinate)" if a.measure == "face" else "the incumbent"
+    print(f"Suite {a.suite} ({'full' if a.full else 'quick'} form{f', d >= {a.min_d}' if a.min_d > 1 else ''}): "
+          f"distance of each proposal to {what}, mean by phase\n")
+    phases = [ph for ph in PHASES if any(rows[m][ph] for m in methods)]
+    extra = " regret at 10 (geometric mean) |" if a.measure == "face" else ""
+    print("| method | runs | " + " | ".join(f"steps {lo}-{hi - 1}" for lo, hi in phases) + f" |{extra}")
+    print("|---|---|" + "---|" * (len(phases) + bool(extra)))
     for m in methods:
-        runs = sum(k == m for k, _ in records)
+        runs = len(regret10[m])
         cells = []
-        for ph in PHASES:
-            v = np.asarray(rows[m][ph], dtype=np.float64).reshape(-1, 2)
+        for ph in phases:
+            v = np.asarray(rows[m][ph], dtype=np.float64)
+            if a.measure == "face":
+                cells.append("-" if not len(v) else f"{v.mean():.3f}")
+                continue
+            v = v.reshape(-1, 2)
             cells.append("-" if not len(v) else f"{v[:, 0].mean():.2f} columns, {v[:, 1].mean():.2f} cube, "
                          f"{(v[:, 0] <= 1).mean():.0%} local")
+        if extra:
+            cells.append("-" if not runs else f"{np.exp(np.log(regret10[m]).mean()):.4f}")
         print(f"| {m} | {runs} | " + " | ".join(cells) + " |")
     return 0
 
