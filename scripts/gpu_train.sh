@@ -4,10 +4,10 @@
 # copied back over models/<run> and committed. <run> names both configs/long/<run>.toml and models/<run>; the
 # default is the current long run. Code never requires a GPU: the same command with --device cpu --threads 1
 # is how the run continues on the CPU machine.
-#   run (device tool): bash scripts/gpu_train.sh 12 [v7-bowl-add | v8-v3-bowl-add]
+#   run (device tool): bash scripts/gpu_train.sh 12 [v10-inside | v11-v3-inside | v7-bowl-add | ...]
 set -euo pipefail
 MINUTES="${1:-12}"
-RUN="${2:-v7-bowl-add}"
+RUN="${2:-v10-inside}"
 OUT="${OUT:?set OUT to the folder that comes back}"
 cd "$(dirname "$0")/.."
 test -f "configs/long/$RUN.toml" && test -d "models/$RUN" || { echo "no run $RUN (configs/long/$RUN.toml, models/$RUN)"; exit 2; }
