@@ -12,8 +12,8 @@ Dense targets, per query candidate ``a`` of a history ``H`` with incumbent ``y*`
 * ``target``: the counterfactual return-to-go ``1[y(a) < y*]`` (``targets="sampled"``),
   or its exact posterior expectation ``PI(a | H, θ)`` under the task's true
   hyperparameters θ (``targets="exact"``, GP tasks, also under an output warp, which keeps the
-  values' order: the PI of the unwarped values; the others keep the sampled label). Both have the same expectation given ``H``; the exact one has
-  far less variance (Rao-Blackwellisation).
+  values' order: the PI of the unwarped values; the others keep the sampled label). Both have
+  the same expectation given ``H``; the exact one has far less variance (Rao-Blackwellisation).
 * ``improvement``: the graded return-to-go ``max(0, y* - y(a))`` (or its exact expectation,
   ``EI(a | H, θ)``) in units of the history's standard deviation
   (:func:`icee_bo.model.value_scale`), the EI head's target; ``imp_weight`` per sequence
