@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks import make_task
+from icee_bo.benchmarks.report import face_distance
 from icee_bo.benchmarks.runner import model_identity
 from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, suite_records
 from icee_bo.candidates import to_unit_cube
@@ -39,11 +40,6 @@ def _distances(X: np.ndarray, U: np.ndarray, index: np.ndarray, y: np.ndarray):
         inc = index[int(np.argmin(y[:t]))]
         out.append((int((X[index[t]] != X[inc]).sum()), float(np.linalg.norm(U[index[t]] - U[inc]))))
     return out
-
-
-def _face_distances(U: np.ndarray, index: np.ndarray):
-    """Per step t >= 1: the proposal's mean per-coordinate distance to the nearest face of the unit cube."""
-    return [float(np.minimum(U[i], 1 - U[i]).mean()) for i in index[1:]]
 
 
 def main(argv=None) -> int:
@@ -81,7 +77,10 @@ def main(argv=None) -> int:
         if X.shape[1] < a.min_d:
             continue
         index = np.asarray(r["indices"])
-        dists = _face_distances(U, index) if a.measure == "face" else _distances(X, U, index, np.asarray(r["y"]))
+        if a.measure == "face":
+            dists = face_distance(U[index[1:]]).tolist()
+        else:
+            dists = _distances(X, U, index, np.asarray(r["y"]))
         regret10[label].append(max(r["scale_free"][min(9, len(index) - 1)], 0.5 / len(X)))
         for t, dist in enumerate(dists, start=1):
             for lo, hi in PHASES:

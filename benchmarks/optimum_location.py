@@ -16,6 +16,7 @@ import numpy as np
 import torch
 
 from icee_bo.benchmarks import build_tasks, make_task
+from icee_bo.benchmarks.report import face_distance
 from icee_bo.candidates import to_unit_cube
 from icee_bo.config import load_config
 from icee_bo.priors import sample_gp_tasks
@@ -29,7 +30,7 @@ def _row(label: str, problems) -> str:
     """``problems``: (unit-cube candidates, values) pairs."""
     best, top, rand = [], [], []
     for U, values in problems:
-        m = np.minimum(U, 1 - U).mean(1)
+        m = face_distance(U)
         order = np.argsort(values, kind="stable")
         best.append(m[order[0]])
         top.append(m[order[:max(1, len(order) // 100)]].mean())

@@ -11,9 +11,15 @@ import numpy as np
 from icee_bo.core import registry
 from icee_bo.errors import InputError
 
-__all__ = ["summarize", "summary_markdown", "plot_regret", "BUDGETS"]
+__all__ = ["summarize", "summary_markdown", "plot_regret", "face_distance", "BUDGETS"]
 
 BUDGETS = (10, 25, 50, 100)
+
+
+def face_distance(U: np.ndarray) -> np.ndarray:
+    """``(N,)``: each unit-cube row's distance to the cube's nearest face per coordinate, ``min(u, 1 - u)``
+    averaged over the columns (0.25 for a uniform random point) of ``U`` ``(N, d)``."""
+    return np.minimum(U, 1 - U).mean(-1)
 
 
 def _at(curve: list[float], b: int) -> float:

@@ -70,6 +70,11 @@ def bowl_mean(cfg, xk: torch.Tensor, along: torch.Tensor, outputscale: torch.Ten
     return torch.where(has, amp, 0.0).unsqueeze(1) * bowl
 
 
+def _on_rows(rows: torch.Tensor, new: tuple, old: tuple) -> tuple:
+    """Each ``(B, N)`` tensor of ``new`` on the ``(B,)`` ``rows``, its ``old`` counterpart elsewhere."""
+    return tuple(torch.where(rows.unsqueeze(1), n, o) for n, o in zip(new, old))
+
+
 def output_warp(cfg, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
     """``f`` and ``y`` through the monotone output warps (``warp_prob``, ``tail_warp_prob``) on some
     tasks, and which ``(B,)``. Every warp is strictly increasing, so it keeps the order of the values."""
@@ -79,17 +84,13 @@ def output_warp(cfg, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
         kum = torch.rand(B, generator=gen) < cfg.warp_prob
         a = log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
         b = log_uniform(1 / cfg.warp_strength, cfg.warp_strength, (B, 1), gen)
-        f_w, y_w = monotone_warp(f, y, a, b)
-        f = torch.where(kum.unsqueeze(1), f_w, f)
-        y = torch.where(kum.unsqueeze(1), y_w, y)
+        f, y = _on_rows(kum, monotone_warp(f, y, a, b), (f, y))
         warped |= kum
     if cfg.tail_warp_prob > 0:  # likewise
         tail = torch.rand(B, generator=gen) < cfg.tail_warp_prob
         sign = torch.where(torch.rand(B, 1, generator=gen) < 0.5, -1.0, 1.0).double()
         lam = sign * log_uniform(*cfg.tail_warp_range, (B, 1), gen)
-        f_w, y_w = tail_warp(f, y, lam)
-        f = torch.where(tail.unsqueeze(1), f_w, f)
-        y = torch.where(tail.unsqueeze(1), y_w, y)
+        f, y = _on_rows(tail, tail_warp(f, y, lam), (f, y))
         warped |= tail
     return f, y, warped
 
