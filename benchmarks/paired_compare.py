@@ -1,6 +1,7 @@
 """Paired comparison of (model, acquisition) configurations, run by run, on the scoreboard's runs.
 
     python benchmarks/paired_compare.py REF=MODEL:ACQ A=MODEL:ACQ [B=...] [--suites ...] [--full] [--by-function]
+        [--dims D ...]
 
 The scoreboard's ratio of mean regrets is dominated by a few runs that end far from the optimum, so
 a 30% difference between two models can be noise. Here each configuration is set against the first
@@ -24,10 +25,12 @@ from icee_bo.benchmarks.runner import model_identity
 from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, paired_runs, suite_records
 
 
-def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool) -> dict:
-    """(task, seed) -> (N, scale-free regret curve) of one configuration's finished runs."""
+def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool, dims=None) -> dict:
+    """(task, seed) -> (N, scale-free regret curve) of one configuration's finished runs (of tasks whose input
+    dimension is in ``dims``; None: all)."""
     method = icee_method(acq)
-    pairs = paired_runs(suite_records(root, entry, quick), [method], model_identity(model), method)
+    recs = [r for r in suite_records(root, entry, quick) if dims is None or r["d"] in dims]
+    pairs = paired_runs(recs, [method], model_identity(model), method)
     return {k: (v[method]["n"], v[method]["scale_free"]) for k, v in pairs.items()}
 
 
@@ -73,6 +76,7 @@ def main(argv=None) -> int:
     p.add_argument("--full", action="store_true")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
     p.add_argument("--by-function", action="store_true", help="also a per-function table of each suite")
+    p.add_argument("--dims", type=int, nargs="+", help="only the tasks of these input dimensions (default: all)")
     a = p.parse_args(argv)
     root = Path(a.root)
     parsed = []
@@ -85,7 +89,7 @@ def main(argv=None) -> int:
     entries = [e for e in SCOREBOARD if e.name in a.suites]
     print("| configuration | " + " | ".join(f"{e.name} @ {b}" for e in entries for b in e.report_budgets()) + " | all cells |")
     print("|---|" + "---|" * (sum(len(e.report_budgets()) for e in entries) + 1))
-    runs = {label: {e.name: _runs(root, e, m, q, not a.full) for e in entries} for label, m, q in parsed}
+    runs = {label: {e.name: _runs(root, e, m, q, not a.full, a.dims) for e in entries} for label, m, q in parsed}
     for label, _, _ in parsed[1:]:
         cells, every = [], []
         for e in entries:
