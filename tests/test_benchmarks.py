@@ -113,3 +113,53 @@ def test_nasbench201_table_round_trip():
     task = make_task({"kind": "hpo", "benchmark": "nasbench201", "dataset": "cifar10", "noisy": True})
     draws = {task.observe(i, np.random.default_rng(s)) for s in range(20)}
     assert draws <= set(t.samples[i][~np.isnan(t.samples[i])].tolist())
+
+
+def _grid_maker():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "make_sklearn_grids.py"
+    spec = importlib.util.spec_from_file_location("make_sklearn_grids", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_sklearn_grids_are_committed_full_grids():
+    from icee_bo.benchmarks.hpo_tables import dataset_names
+
+    names = dataset_names("sklearn-grids")
+    assert len(names) == 6 and len(build_tasks("sklearn-grids")) == 6
+    for name in names:
+        t = load_table("sklearn-grids", name)
+        assert t.X.shape == (int(np.prod([len(c) for c in t.choices])), len(t.params))
+        assert len(np.unique(t.X, axis=0)) == len(t.X) and np.isfinite(t.X).all()
+        assert t.samples.shape[1] == 5 and t.mean == pytest.approx(t.samples.mean(1))
+        # string and boolean levels are categorical columns, numbers are ordered ones
+        assert t.categorical.tolist() == [not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in ch)
+                                          for ch in t.choices]
+
+
+def test_sklearn_grid_rows_are_the_configurations_cross_validated():
+    pytest.importorskip("sklearn")
+    maker = _grid_maker()
+    t = load_table("sklearn-grids", "knn-diabetes")
+    spec = maker._grids()["knn-diabetes"]
+    for i in np.random.default_rng(0).choice(len(t.X), 3, replace=False):
+        assert maker.fold_losses(spec, t.config(int(i))) == pytest.approx(t.samples[i].tolist(), rel=1e-5)
+    task = make_task({"kind": "hpo", "benchmark": "sklearn-grids", "dataset": "knn-diabetes", "noisy": True})
+    assert {task.observe(7, np.random.default_rng(s)) for s in range(30)} <= set(t.samples[7].tolist())
+
+
+def test_sklearn_grid_that_does_not_match_its_levels_is_refused(tmp_path, monkeypatch):
+    from icee_bo.benchmarks import hpo_tables
+    from icee_bo.errors import InputError
+
+    monkeypatch.setattr(hpo_tables, "GRIDS", tmp_path)
+    (tmp_path / "bad.json").write_text(json.dumps({"params": ["a", "b"], "choices": [[1, 2], ["x", "y"]],
+                                                   "losses": [[0.1, 0.2]] * 3}))
+    with pytest.raises(InputError, match=r"bad\.json: 3 loss rows for a grid of 4"):
+        hpo_tables.load_table("sklearn-grids", "bad")
+    with pytest.raises(InputError, match="valid names are \\['bad'\\]"):
+        hpo_tables.load_table("sklearn-grids", "nope")

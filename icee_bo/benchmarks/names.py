@@ -2,7 +2,7 @@
 
 __all__ = ["SUITES", "GP_VARIANTS", "SYNTHETIC"]
 
-SUITES = ("gp-prior", "synthetic", "hpobench", "fcnet", "nasbench201")
+SUITES = ("gp-prior", "synthetic", "hpobench", "fcnet", "nasbench201", "sklearn-grids")
 
 GP_VARIANTS = {
     "in": {},

@@ -70,6 +70,8 @@ SCOREBOARD = (
     ScoreSuite("nasbench201", "nasbench201", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/nasbench201"),
     ScoreSuite("hpobench-noisy", "hpobench", {"noisy": True}, 100, (0, 1, 2), (0,), None, f"{_V3}/hpobench-noisy"),
     ScoreSuite("fcnet-noisy", "fcnet", {"noisy": True}, 100, (0, 1), (0,), None, f"{_V3}/fcnet-noisy", d=9),
+    # small grids (500-1,536 rows), so the quick form keeps all five seeds
+    ScoreSuite("sklearn-grids", "sklearn-grids", {}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=5),
 )
 
 

@@ -8,6 +8,8 @@ Suites:
   inside their bounds.
 * ``hpobench`` / ``fcnet`` / ``nasbench201``: exhaustive HPO and NAS tables; ``--noisy``
   variants draw one seed per evaluation.
+* ``sklearn-grids``: six scikit-learn hyperparameter grids (500-1,536 configurations, 3-5 columns)
+  scored by 5-fold cross-validation, committed as JSON; ``--noisy`` draws one fold per evaluation.
 """
 
 from __future__ import annotations
@@ -146,7 +148,8 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
         functions, design, n: ``synthetic``: function names (default all), candidate design.
             Each function runs at the dimensions listed in :data:`SYNTHETIC`.
         standard_dims_only: ``synthetic``: only each function's standard (first-listed) dimension.
-        datasets, noisy: ``hpobench``/``fcnet``: dataset names (default all), noisy variant.
+        datasets, noisy: ``hpobench``/``fcnet``/``nasbench201``/``sklearn-grids``: dataset names (default all),
+            noisy variant (one table seed, or one cross-validation fold, per evaluation).
 
     Raises:
         ValueError: unknown suite, function, variant or dataset, naming the valid ones.
