@@ -142,7 +142,6 @@ def test_sklearn_grids_are_committed_full_grids():
 
 
 def test_sklearn_grid_rows_are_the_configurations_cross_validated():
-    pytest.importorskip("sklearn")
     maker = _grid_maker()
     t = load_table("sklearn-grids", "knn-diabetes")
     spec = maker._grids()["knn-diabetes"]
