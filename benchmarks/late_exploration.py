@@ -6,6 +6,8 @@
 
 ``--measure face``: each proposal's distance to the unit cube's nearest face, per coordinate
 (``min(u, 1 - u)``, mean over the columns; 0.25 for a uniform random point), beside the regret at 10.
+``--measure quality``: each proposal's quantile in the pool by its true value (0: the best candidate, 0.5: a
+random one), beside the regret at 10: whether a method's exploration spends evaluations on poor candidates.
 
 For every run of the shipped default (``icee-greedy`` under the default's identity; ``--configs LABEL=MODEL:ACQ``
 adds ICEE checkpoints), GP-EI and TPE: at each
@@ -48,7 +50,7 @@ def main(argv=None) -> int:
     p.add_argument("--full", action="store_true", help="every seed (default: the quick form)")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
     p.add_argument("--configs", nargs="*", default=[], help="LABEL=MODEL:ACQUISITION, ICEE checkpoints to add")
-    p.add_argument("--measure", choices=("incumbent", "face"), default="incumbent")
+    p.add_argument("--measure", choices=("incumbent", "face", "quality"), default="incumbent")
     p.add_argument("--min-d", type=int, default=1, help="only tasks of at least this many columns")
     a = p.parse_args(argv)
     entry = next(e for e in SCOREBOARD if e.name == a.suite)
@@ -71,14 +73,18 @@ def main(argv=None) -> int:
     for label, r in records:
         key = repr(sorted(r["spec"].items()))
         if key not in tasks:
-            X = np.asarray(make_task(r["spec"]).X, dtype=np.float64)
-            tasks[key] = (X, to_unit_cube(X))
-        X, U = tasks[key]
+            task = make_task(r["spec"])
+            X = np.asarray(task.X, dtype=np.float64)
+            quantile = np.argsort(np.argsort(np.asarray(task.values), kind="stable"), kind="stable") / len(X)
+            tasks[key] = (X, to_unit_cube(X), quantile)
+        X, U, quantile = tasks[key]
         if X.shape[1] < a.min_d:
             continue
         index = np.asarray(r["indices"])
         if a.measure == "face":
             dists = face_distance(U[index[1:]]).tolist()
+        elif a.measure == "quality":
+            dists = quantile[index[1:]].tolist()
         else:
             dists = _distances(X, U, index, np.asarray(r["y"]))
         regret10[label].append(max(r["scale_free"][min(9, len(index) - 1)], 0.5 / len(X)))
@@ -86,11 +92,13 @@ def main(argv=None) -> int:
             for lo, hi in PHASES:
                 if lo <= t < hi:
                     rows[label][(lo, hi)].append(dist)
-    what = "the cube's nearest face (per coordinate)" if a.measure == "face" else "the incumbent"
+    what = {"face": "distance of each proposal to the cube's nearest face (per coordinate)",
+            "quality": "each proposal's quantile in the pool by true value (0: best; random: 0.5)",
+            "incumbent": "distance of each proposal to the incumbent"}[a.measure]
     print(f"Suite {a.suite} ({'full' if a.full else 'quick'} form{f', d >= {a.min_d}' if a.min_d > 1 else ''}): "
-          f"distance of each proposal to {what}, mean by phase\n")
+          f"{what}, mean by phase\n")
     phases = [ph for ph in PHASES if any(rows[m][ph] for m in methods)]
-    extra = " regret at 10 (geometric mean) |" if a.measure == "face" else ""
+    extra = " regret at 10 (geometric mean) |" if a.measure != "incumbent" else ""
     print("| method | runs | " + " | ".join(f"steps {lo}-{hi - 1}" for lo, hi in phases) + f" |{extra}")
     print("|---|---|" + "---|" * (len(phases) + bool(extra)))
     for m in methods:
@@ -98,7 +106,7 @@ def main(argv=None) -> int:
         cells = []
         for ph in phases:
             v = np.asarray(rows[m][ph], dtype=np.float64)
-            if a.measure == "face":
+            if a.measure != "incumbent":
                 cells.append("-" if not len(v) else f"{v.mean():.3f}")
                 continue
             v = v.reshape(-1, 2)
