@@ -77,7 +77,7 @@ class Optimizer(MinimizeMixin):
         >>> from icee_bo import Optimizer
         >>> opt = Optimizer(mode="greedy")
         >>> opt.d_max, [r.model for r in opt.routes]
-        (16, ['v2', 'v3'])
+        (16, ['v10', 'v3'])
     """
 
     def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,
@@ -120,7 +120,7 @@ class Optimizer(MinimizeMixin):
         """The model that decides (an optimiser built on one model; the shipped default has one per route)."""
         if len(self.models) != 1:
             raise AttributeError("the shipped default Optimizer() routes between several models: see .models and "
-                                 ".routes, or pick one with Optimizer(model='v2') or model='v3'")
+                                 ".routes, or pick one with Optimizer(model='v10'), 'v3' or 'v2'")
         return self.models[0]
 
     @property

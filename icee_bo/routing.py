@@ -2,20 +2,22 @@
 
 The shipped models differ in what they can read and in where they decide well:
 
-* ``v2``: d <= 8, no categorical inputs, trained on the GP prior alone (uniform, Sobol and grid
-  designs), z-score and rank value features;
+* ``v10``: d <= 8, no categorical inputs, v2's design trained longer on the GP prior with quadratic
+  bowls whose minima lie inside the cube (``configs/long/v10-inside.toml``), robust z-score and rank
+  value features;
 * ``v3``: d <= 16 with categorical flags, trained on a prior mixing GP tasks with HPO-like tables,
-  rank-only value features (decisions invariant to every increasing transform of y).
+  rank-only value features (decisions invariant to every increasing transform of y);
+* ``v2``: v10's start, the previous model of its route (``Optimizer(model="v2")``).
 
 Chosen on the scoreboard (``benchmarks/results/scoreboard/``, issue 18) together with the held-out
-table of issue 18, not on one validation set: on continuous sets of 3 to 8 dimensions v2's PI
-policy (the paper's) beat every other shipped configuration on the classic test functions (full
-scoreboard, 75 runs at 3-8-D: 0.59 / 1.82 / 1.03 of GP-EI's regret in 3-6-D and 0.35 / 0.37 / 1.03
-in 8-D at 10 / 25 / 50, against v3-EI's 1.28 / 2.48 / 3.12 and 1.21 / 2.12 / 4.88; the held-out
-3-8-D functions read the same way), at a small cost on GP-prior functions (d = 4: 1.41 against 1.28
-on average). Everywhere else v3's EI head stays: in 2-D (EI heads beat PI heads 2-4x on GP-prior
-functions), on grids and tables (columns with few repeated levels), with categorical columns and
-above 8 dimensions.
+table of issue 18, not on one validation set. Numeric sets of 3 to 8 dimensions, continuous or
+tables, go to v10's PI policy (the paper's): run by run it has 0.26 / 0.40 / 0.65 of v2's regret at
+10 / 25 / 50 evaluations on the 3-8-D test functions (Sobol candidates), about parity on GP functions
+(``benchmarks/results/scoreboard/v10-route.md``), and on HPOBench's numeric tables 0.18 / 0.49 / 0.47 /
+0.47 of GP-EI's regret at 10 / 25 / 50 / 100 where v3's EI head had 0.98 / 1.35 / 1.25 / 1.15.
+Everywhere else v3's EI head stays: in 2-D (v10 at step 9,666 lost to it 2.4x at 10 evaluations on
+GP functions, more with noise), with
+categorical columns, above 8 dimensions and for the cascade (v10 has no first stage).
 
 A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
 """
@@ -72,7 +74,7 @@ class Route:
 
 
 ROUTES = (
-    Route("v2", "pi", 3, 8, categorical=False, grid=False),
+    Route("v10", "pi", 3, 8, categorical=False, grid=True),
     Route("v3", "ei", 1, 16, categorical=True, grid=True),
 )
 

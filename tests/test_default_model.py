@@ -22,16 +22,18 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     opt = Optimizer()
     rng = np.random.default_rng(0)
     X = rng.random((64, 3))
-    v2, v3 = opt.models
-    assert opt.routes[0].model == "v2" and opt.routes[0].acquisition == "pi" and v2.cfg.d_max == 8
-    assert opt.prepare(X).model is v2 and opt.prepare(X).acquisition == "pi"  # continuous, 3-8-D
+    v10, v3 = opt.models
+    assert opt.routes[0].model == "v10" and opt.routes[0].acquisition == "pi" and v10.cfg.d_max == 8
+    assert opt.prepare(X).model is v10 and opt.prepare(X).acquisition == "pi"  # continuous, 3-8-D
     assert opt.prepare(X[:, :2]).model is v3 and opt.prepare(X[:, :2]).acquisition == "ei"  # 2-D
     assert opt.prepare(X, np.array([False, True, False])).model is v3  # a categorical column
     grid = X.copy()
     grid[:, 1] = rng.integers(0, 5, 64) / 4  # an ordinal column with 5 repeated levels: a grid or table
-    assert opt.prepare(grid).model is v3
+    assert opt.prepare(grid).model is v10  # a numeric table of 3-8 columns
+    assert opt.prepare(grid[:, :2]).model is v3  # a 2-D grid
+    assert opt.prepare(grid, np.array([True, False, False])).model is v3  # a table with a categorical column
     assert opt.prepare(rng.random((64, 12))).model is v3  # d > 8
-    assert opt.prepare(rng.random((16, 3))).model is v2  # few rows, all distinct: still continuous
+    assert opt.prepare(rng.random((16, 3))).model is v10  # few rows, all distinct: still continuous
     assert Optimizer(shortlist="auto").prepare(X).model.cfg.screen  # the cascade needs a first stage
     with pytest.raises(AttributeError, match="routes"):
         opt.model
