@@ -168,6 +168,17 @@ def run_study(problem, sampler_name: str, seed: int, budget: int) -> dict:
             "wall_s": time.perf_counter() - t_total}
 
 
+def _key(r: dict) -> tuple:
+    """A study's identity: problem, sampler, seed, budget, and for ICEE the weights that decided."""
+    return r["problem"], r["sampler"], r["seed"], r["budget"], r.get("model") if r["sampler"].startswith("icee") else None
+
+
+def current(records: list[dict], model: str) -> list[dict]:
+    """The records of the peers and of ICEE studies decided by ``model`` (the shipped default's identity):
+    studies of an earlier default stay in the files but never enter its table."""
+    return [r for r in records if not r["sampler"].startswith("icee") or r.get("model") == model]
+
+
 def table(records: list[dict], budgets=(10, 25, 50)) -> str:
     by = {}
     for r in records:
@@ -213,16 +224,17 @@ def main(argv=None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     from icee_bo.benchmarks.runner import read_records
+    from icee_bo.routing import default_identity
 
     path = out / "runs.jsonl"  # new studies are appended here, beside a committed runs.jsonl.gz
-    recs = read_records(out)
+    recs = current(read_records(out), default_identity())
     if not a.table_only:
-        done = {(r["problem"], r["sampler"], r["seed"], r["budget"]) for r in recs}
+        done = {_key(r) for r in recs}
         with open(path, "a") as fh:
             for prob in problems(a.suites):
                 for seed in a.seeds:
                     for s in a.samplers:
-                        if (prob.name, s, seed, a.budget) in done:
+                        if (prob.name, s, seed, a.budget, default_identity() if s.startswith("icee") else None) in done:
                             continue
                         rec = run_study(prob, s, seed, a.budget)
                         fh.write(json.dumps(rec) + "\n")
