@@ -115,17 +115,6 @@ def test_nasbench201_table_round_trip():
     assert draws <= set(t.samples[i][~np.isnan(t.samples[i])].tolist())
 
 
-def _grid_maker():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "make_sklearn_grids.py"
-    spec = importlib.util.spec_from_file_location("make_sklearn_grids", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_sklearn_grids_are_committed_full_grids():
     from icee_bo.benchmarks.hpo_tables import dataset_names
 
@@ -141,8 +130,8 @@ def test_sklearn_grids_are_committed_full_grids():
                                           for ch in t.choices]
 
 
-def test_sklearn_grid_rows_are_the_configurations_cross_validated():
-    maker = _grid_maker()
+def test_sklearn_grid_rows_are_the_configurations_cross_validated(benchmark_script):
+    maker = benchmark_script("make_sklearn_grids")
     t = load_table("sklearn-grids", "knn-diabetes")
     spec = maker._grids()["knn-diabetes"]
     for i in np.random.default_rng(0).choice(len(t.X), 3, replace=False):

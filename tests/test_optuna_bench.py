@@ -1,23 +1,11 @@
-import importlib.util
-from pathlib import Path
-
-
-def _bench():
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "optuna_bench.py"
-    spec = importlib.util.spec_from_file_location("optuna_bench", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def _rec(sampler, regret, model=None):
     r = {"problem": "Branin", "sampler": sampler, "seed": 0, "budget": 10, "regret": [regret] * 10,
          "sampler_s": [0.001] * 10, "wall_s": 0.1}
     return r if model is None else {**r, "model": model}
 
 
-def test_an_earlier_defaults_studies_never_enter_the_table():
-    bench = _bench()
+def test_an_earlier_defaults_studies_never_enter_the_table(benchmark_script):
+    bench = benchmark_script("optuna_bench")
     recs = [_rec("tpe", 1.0), _rec("gp", 1.0), _rec("random", 1.0), _rec("icee", 100.0, model="old"),
             _rec("icee", 0.5, model="new")]
     kept = bench.current(recs, "new")
