@@ -227,14 +227,15 @@ def main(argv=None) -> int:
     from icee_bo.routing import default_identity
 
     path = out / "runs.jsonl"  # new studies are appended here, beside a committed runs.jsonl.gz
-    recs = current(read_records(out), default_identity())
+    ident = default_identity()
+    recs = current(read_records(out), ident)
     if not a.table_only:
         done = {_key(r) for r in recs}
         with open(path, "a") as fh:
             for prob in problems(a.suites):
                 for seed in a.seeds:
                     for s in a.samplers:
-                        if (prob.name, s, seed, a.budget, default_identity() if s.startswith("icee") else None) in done:
+                        if (prob.name, s, seed, a.budget, ident if s.startswith("icee") else None) in done:
                             continue
                         rec = run_study(prob, s, seed, a.budget)
                         fh.write(json.dumps(rec) + "\n")

@@ -92,8 +92,13 @@ class HPOTable:
         return {p: self.choices[j][int(self.configs[i, j])] for j, p in enumerate(self.params)}
 
 
+def _numeric(choices: list) -> bool:
+    """Whether a hyperparameter's levels are numbers (booleans and strings are categorical)."""
+    return all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in choices)
+
+
 def _encode(choices: list) -> np.ndarray:
-    if all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in choices):
+    if _numeric(choices):
         v = np.asarray(choices, dtype=np.float64)
         return np.log(v) if is_log_scaled(v) else v
     return np.arange(len(choices), dtype=np.float64)  # categorical: choice index
@@ -105,22 +110,16 @@ def _table(params: list[str], choices: list[list], samples: np.ndarray) -> HPOTa
     enc = [_encode(c) for c in choices]
     configs = np.array(list(itertools.product(*[range(len(c)) for c in choices])), dtype=np.int64)
     cols = [enc[j][configs[:, j]] for j in range(len(params))]
-    categorical = np.array([not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in ch)
-                            for ch in choices])
+    categorical = np.array([not _numeric(ch) for ch in choices])
     return HPOTable(params=params, choices=choices, configs=configs, X=np.stack(cols, axis=1),
                     mean=np.nanmean(samples, 1), samples=samples, categorical=categorical)
 
 
-def _grid_file(dataset: str) -> Path:
+def _load_grid(dataset: str) -> HPOTable:
+    """One committed scikit-learn grid (``benchmarks/make_sklearn_grids.py`` wrote it): plain JSON."""
     path = GRIDS / f"{dataset}.json"
     if not path.is_file():
         raise InputError(f"Unknown sklearn-grids dataset {dataset!r}; valid names are {dataset_names('sklearn-grids')}")
-    return path
-
-
-def _load_grid(dataset: str) -> HPOTable:
-    """One committed scikit-learn grid (``benchmarks/make_sklearn_grids.py`` wrote it): plain JSON."""
-    path = _grid_file(dataset)
     raw = json.loads(path.read_text())
     params, choices, losses = raw["params"], raw["choices"], raw["losses"]
     size = int(np.prod([len(c) for c in choices]))
