@@ -151,3 +151,23 @@ def test_sklearn_grid_that_does_not_match_its_levels_is_refused(tmp_path, monkey
         hpo_tables.load_table("sklearn-grids", "bad")
     with pytest.raises(InputError, match="valid names are \\['bad'\\]"):
         hpo_tables.load_table("sklearn-grids", "nope")
+
+
+def test_relabelled_tables_permute_only_the_categorical_codes():
+    base = make_task({"kind": "hpo", "benchmark": "nasbench201", "dataset": "cifar10", "noisy": False})
+    specs = build_tasks("nasbench201", datasets=["cifar10"], level_orders=(0, 1, 2))
+    assert [s.get("level_order", 0) for s in specs] == [0, 1, 2] and "level_order" not in specs[0]  # old keys kept
+    a, b = make_task(specs[1]), make_task(specs[2])
+    assert a.design_key == b.design_key == base.name  # every order starts from the original's first points
+    assert a.name != b.name and a.categorical == base.categorical == tuple(range(6))
+    # each row keeps its value; each column's codes are a permutation of the original's, not the identity
+    assert np.array_equal(a.values, base.values)
+    for j in range(6):
+        pairs = set(zip(base.X[:, j].tolist(), a.X[:, j].tolist()))
+        assert len(pairs) == 5 and sorted(p[1] for p in pairs) == [0, 1, 2, 3, 4]
+    assert not np.array_equal(a.X, base.X) and not np.array_equal(a.X, b.X)
+    # numeric columns are left alone
+    svc = build_tasks("sklearn-grids", datasets=["svc-breast-cancer"], level_orders=(3,))[0]
+    t, t0 = make_task(svc), load_table("sklearn-grids", "svc-breast-cancer")
+    numeric = [j for j in range(t.X.shape[1]) if j not in t.categorical]
+    assert np.array_equal(t.X[:, numeric], t0.X[:, numeric])

@@ -72,6 +72,10 @@ SCOREBOARD = (
     ScoreSuite("fcnet-noisy", "fcnet", {"noisy": True}, 100, (0, 1), (0,), None, f"{_V3}/fcnet-noisy", d=9),
     # small grids (500-1,536 rows), so the quick form keeps all five seeds
     ScoreSuite("sklearn-grids", "sklearn-grids", {}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=5),
+    # the same tables with each categorical column's levels relabelled at random (one task per order): a
+    # default that reads a category's codes as a number must not win by the tables' own (alphabetical) order
+    ScoreSuite("sklearn-grids-relabelled", "sklearn-grids", {"level_orders": (1, 2, 3, 4, 5)}, 100, (0,), (0,), None, d=5),
+    ScoreSuite("nasbench201-relabelled", "nasbench201", {"level_orders": (1, 2, 3)}, 100, (0, 1, 2), (0,), None, d=6),
 )
 
 

@@ -112,16 +112,28 @@ def _synthetic_task(name: str, dim: int | None, n: int, design: str, k: int) -> 
     return Task("synthetic", f"{name}{'' if dim is None else dim}-n{n}-{design}-s{k}", X, values, _exact(values))
 
 
-def _hpo_task(benchmark: str, dataset: str, noisy: bool) -> Task:
+def _relabelled(X: np.ndarray, categorical: np.ndarray, order: int) -> np.ndarray:
+    """``X`` with each categorical column's level codes ``0..L-1`` permuted, the permutations drawn from ``order``."""
+    X = X.copy()
+    rng = np.random.default_rng([order, 4242])
+    for j in np.nonzero(categorical)[0]:
+        codes = X[:, j].astype(np.int64)
+        X[:, j] = rng.permutation(int(codes.max()) + 1)[codes]
+    return X
+
+
+def _hpo_task(benchmark: str, dataset: str, noisy: bool, level_order: int = 0) -> Task:
     from icee_bo.benchmarks.hpo_tables import load_table
 
     t = load_table(benchmark, dataset)
+    X = t.X if level_order == 0 else _relabelled(t.X, t.categorical, level_order)
     observe = _exact(t.mean)
     if noisy:
         def observe(i, rng, s=t.samples):
             row = s[i][~np.isnan(s[i])]  # the seeds this configuration has
             return float(row[rng.integers(len(row))])
-    return Task(benchmark, f"{dataset}{'-noisy' if noisy else ''}", t.X, t.mean, observe,
+    name = f"{dataset}{'-noisy' if noisy else ''}"
+    return Task(benchmark, f"{name}-order{level_order}" if level_order else name, X, t.mean, observe, design_key=name,
                 categorical=tuple(int(j) for j in np.nonzero(t.categorical)[0]))
 
 
@@ -133,13 +145,13 @@ def make_task(spec: dict) -> Task:
     if kind == "synthetic":
         return _synthetic_task(spec["name"], spec["dim"], spec["n"], spec["design"], spec["k"])
     if kind == "hpo":
-        return _hpo_task(spec["benchmark"], spec["dataset"], spec["noisy"])
+        return _hpo_task(spec["benchmark"], spec["dataset"], spec["noisy"], spec.get("level_order", 0))
     raise InputError(f"Unknown task kind {kind!r}")
 
 
 def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: str = "in",
                 functions=None, design: str = "random", datasets=None, noisy: bool = False,
-                standard_dims_only: bool = False) -> list[dict]:
+                standard_dims_only: bool = False, level_orders=(0,)) -> list[dict]:
     """Task specs of one suite.
 
     Args:
@@ -150,6 +162,9 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
         standard_dims_only: ``synthetic``: only each function's standard (first-listed) dimension.
         datasets, noisy: ``hpobench``/``fcnet``/``nasbench201``/``sklearn-grids``: dataset names (default all),
             noisy variant (one table seed, or one cross-validation fold, per evaluation).
+        level_orders: tables: one task per dataset and order; ``0`` keeps the table's own order of each
+            categorical column's levels, ``k > 0`` relabels them by permutations drawn from ``k`` (the
+            same rows and values: a method that reads categories as labels decides alike on every order).
 
     Raises:
         ValueError: unknown suite, function, variant or dataset, naming the valid ones.
@@ -186,4 +201,5 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
     bad = [d for d in names if d not in valid]
     if bad:
         raise InputError(f"Unknown {suite} dataset(s) {bad}; valid names are {valid}")
-    return [{"kind": "hpo", "benchmark": suite, "dataset": d, "noisy": bool(noisy)} for d in names]
+    return [{"kind": "hpo", "benchmark": suite, "dataset": d, "noisy": bool(noisy), **({"level_order": int(k)} if k else {})}
+            for d in names for k in level_orders]
