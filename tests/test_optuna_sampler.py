@@ -259,3 +259,22 @@ def test_a_killed_worker_is_retried_through_heartbeat(tmp_path):
     retried = [t for t in trials if t.system_attrs.get("failed_trial") == stuck[0].number]
     assert len(retried) == 1 and retried[0].params == stuck[0].params and retried[0].state == TrialState.COMPLETE
     assert all(t.state in (TrialState.COMPLETE, TrialState.FAIL) for t in trials)
+
+
+def test_categorical_codes_reach_the_optimizer_inside_the_unit_cube():
+    # the default routes a 3-8-D space with categoricals of up to 3 levels to v10, which reads a code as a
+    # coordinate: codes 0..2 passed as they are would lie outside the cube it was trained on (prepare refuses them)
+    from icee_bo import Optimizer
+
+    opt, seen = Optimizer(), []
+    prepare = opt.prepare
+    opt.prepare = lambda X, cat=None: seen.append((X.copy(), cat)) or prepare(X, cat)
+    f = lambda t: (t.suggest_float("x", 0, 1) - 0.3) ** 2 + t.suggest_float("y", 0, 1) \
+        + ["a", "b", "c"].index(t.suggest_categorical("k", ["a", "b", "c"])) / 2
+    st = optuna.create_study(sampler=ICEESampler(optimizer=opt, seed=0))
+    st.optimize(f, n_trials=14)
+    assert len(seen) > 0 and all(t.state == TrialState.COMPLETE for t in st.trials)
+    for X, cat in seen:
+        k = int(np.nonzero(cat)[0][0])
+        assert set(np.unique(X[:, k])) <= {0.0, 0.5, 1.0} and X.min() >= 0 and X.max() <= 1
+        assert opt.route(X, cat) == 0  # the v10 route

@@ -10,7 +10,8 @@ How a decision is made (``sample_relative``):
   (parameters with a single choice are constants and left out). Each parameter is one coordinate
   of the unit cube: a float is linear or log-scaled over ``[low, high]``; an integer is placed at
   its grid position (``step``, or log-scaled when ``log=True``); a categorical is a code column
-  flagged categorical, compared by match/mismatch by a model with categorical inputs.
+  flagged categorical (choice ``i`` of ``L`` at ``i / (L - 1)``), compared by match/mismatch by a model with
+  categorical inputs and read as that coordinate by one without (the shipped default's v10 route).
 * **Candidates.** A scrambled Sobol set of ``n_candidates`` points (fresh each decision), plus, if
   ``n_local > 0``, Gaussian perturbations around each of the ``n_best`` best trials at each radius in
   ``radii``; or every point of the space when it is discrete with at most ``n_candidates`` points.
@@ -89,8 +90,8 @@ class _Coord:
     def to_unit(self, internal: np.ndarray) -> np.ndarray:
         """Internal values (Optuna's representation: floats, or a categorical's choice index) to coordinates."""
         v = np.asarray(internal, dtype=np.float64)
-        if self.categorical:
-            return v
+        if self.categorical:  # the choice index i as i / (L - 1): codes are coordinates of the unit cube too
+            return v / max(len(self.dist.choices) - 1, 1)
         lo, hi = self._bounds()
         v = np.log(v) if self.dist.log else v
         return np.zeros_like(v) if hi == lo else (v - lo) / (hi - lo)
@@ -99,7 +100,8 @@ class _Coord:
         """Coordinates to the nearest internal values the distribution can produce."""
         d = self.dist
         if self.categorical:
-            return np.clip(np.rint(u), 0, len(d.choices) - 1)
+            top = max(len(d.choices) - 1, 1)
+            return np.clip(np.rint(np.asarray(u, dtype=np.float64) * top), 0, len(d.choices) - 1)
         lo, hi = self._bounds()
         v = lo + np.clip(u, 0.0, 1.0) * (hi - lo)
         v = np.exp(v) if d.log else v
@@ -258,21 +260,21 @@ class ICEESampler(BaseSampler):
         d = len(coords)
         sizes = [c.levels() for c in coords]
         if all(s is not None for s in sizes) and math.prod(sizes) <= self.n_candidates:
-            grids = [np.arange(s) / max(s - 1, 1) if not c.categorical else np.arange(s, dtype=float)
-                     for c, s in zip(coords, sizes)]
+            grids = [np.arange(s) / max(s - 1, 1) for s in sizes]
             return np.stack(np.meshgrid(*grids, indexing="ij"), -1).reshape(-1, d)
         sobol = torch.quasirandom.SobolEngine(d, scramble=True, seed=int(rng.integers(2**31)))
         parts = [sobol.draw(self.n_candidates).double().numpy()]
         cat = np.array([c.categorical for c in coords])
         n_levels = np.array([s or 1 for s in sizes], dtype=float)
-        parts[0][:, cat] = np.floor(parts[0][:, cat] * n_levels[cat])  # categorical codes
+        top = np.maximum(n_levels - 1, 1)  # a categorical code i is the coordinate i / (L - 1)
+        parts[0][:, cat] = np.floor(parts[0][:, cat] * n_levels[cat]) / top[cat]
         if self.n_best and self.n_local and len(hist):
             for b in hist[np.argsort(y, kind="stable")[: self.n_best]]:
                 for r in self.radii:
                     p = b + r * rng.standard_normal((self.n_local, d))
                     flip = rng.random((self.n_local, d)) < r  # categorical: change level with probability r
-                    p[:, cat] = np.where(flip[:, cat], rng.integers(0, n_levels[cat].astype(int), (self.n_local, cat.sum())),
-                                         b[cat])
+                    other = rng.integers(0, n_levels[cat].astype(int), (self.n_local, cat.sum())) / top[cat]
+                    p[:, cat] = np.where(flip[:, cat], other, b[cat])
                     parts.append(p)
         return np.concatenate(parts)
 
