@@ -139,7 +139,7 @@ class Optimizer(MinimizeMixin):
 
         if len(self.models) == 1:
             return model_digest(self.models[0])
-        return routed_digest(model_digest(m) for m in self.models)
+        return routed_digest((model_digest(m) for m in self.models), self.routes)
 
     def _acquisition(self, i: int) -> str:
         if self.acquisition is not None:
@@ -161,6 +161,12 @@ class Optimizer(MinimizeMixin):
     def prepare(self, X: np.ndarray, cat=None) -> CandidateScorer:
         """Embed the candidates once: ``X`` is ``(N, d)`` in the unit cube, ``cat`` ``(d,)`` bool flags of
         categorical columns (None: none). Returns the campaign's state (it holds the routed model)."""
+        X = np.asarray(X, dtype=np.float64)
+        inside = (X >= 0.0) & (X <= 1.0)  # NaN is outside too
+        if X.ndim != 2 or not inside.all():
+            where = f" (column {int(np.nonzero(~inside)[-1][0])} holds values outside it)" if X.ndim == 2 else ""
+            raise InputError(f"prepare needs candidates (N, d) in the unit cube [0, 1]^d, got shape {X.shape}{where}; "
+                             "a categorical column's codes 0..L-1 are scaled to it too (code / (L - 1))")
         i = self.route(X, cat)
         model = self.models[i]
         p = next(model.parameters())
