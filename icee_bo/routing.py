@@ -2,9 +2,10 @@
 
 The shipped models differ in what they can read and in where they decide well:
 
-* ``v10``: d <= 8, no categorical inputs, v2's design trained longer on the GP prior with quadratic
-  bowls whose minima lie inside the cube (``configs/long/v10-inside.toml``), robust z-score and rank
-  value features;
+* ``v10``: d <= 8, v2's design trained longer on the GP prior with quadratic bowls whose minima lie
+  inside the cube (``configs/long/v10-inside.toml``), robust z-score and rank value features; it has
+  no categorical inputs, so it reads a categorical column's level codes (``0..L-1`` in the levels'
+  order, scaled to ``[0, 1]``) as an ordered coordinate;
 * ``v3``: d <= 16 with categorical flags, trained on a prior mixing GP tasks with HPO-like tables,
   rank-only value features (decisions invariant to every increasing transform of y);
 * ``v2``: v10's start, the previous model of its route (``Optimizer(model="v2")``).
@@ -15,9 +16,17 @@ tables, go to v10's PI policy (the paper's): run by run it has 0.26 / 0.40 / 0.6
 10 / 25 / 50 evaluations on the 3-8-D test functions (Sobol candidates), about parity on GP functions
 (``benchmarks/results/scoreboard/v10-route.md``), and on HPOBench's numeric tables 0.18 / 0.49 / 0.47 /
 0.47 of GP-EI's regret at 10 / 25 / 50 / 100 where v3's EI head had 0.98 / 1.35 / 1.25 / 1.15.
-Everywhere else v3's EI head stays: in 2-D (v10 at step 9,666 lost to it 2.4x at 10 evaluations on
-GP functions, more with noise), with
-categorical columns, above 8 dimensions and for the cascade (v10 has no first stage).
+Sets of 3-8 columns whose categorical columns have at most 3 levels go to v10 too, their codes read as
+coordinates: on the scikit-learn grids v10 had 0.44 / 0.76 / 0.81 / 0.80 of TPE's regret at 10 / 25 / 50 /
+100 evaluations where v3's EI head had 0.74 / 0.88 / 1.43 / 1.46, and it kept the lead with every
+categorical column's levels relabelled at random (0.30 / 0.55 / 0.68 / 0.31 against 0.93 / 0.57 / 1.00 /
+0.91), so it does not win by the levels' order; with 5 levels in every column (NAS-Bench-201) it was
+better early and worse from 50 evaluations on (``benchmarks/results/scoreboard/categorical-route.md``).
+A relabelling of the levels changes v10's decisions (v3's are invariant to it): ``Optimizer(model="v3")``
+keeps that invariance.
+Everywhere else v3's EI head stays: with a categorical column of 4 or more levels, in 2-D (the shipped v10
+had 1.60x and, with noise, 3.79x v3's regret at 10 evaluations on GP functions, though 0.30x on the 2-D
+test functions), above 8 dimensions and for the cascade (v10 has no first stage).
 
 A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
 """
@@ -40,7 +49,7 @@ class Kind:
     """What routing looks at in a candidate set."""
 
     d: int
-    categorical: bool  # some column is flagged categorical
+    categorical_levels: int  # the most levels of a column flagged categorical (0: no such column)
     grid: bool  # some ordered column takes few, repeated values (a grid or an HPO table)
 
 
@@ -52,7 +61,8 @@ def kind_of(X, cat=None) -> Kind:
     sample = X[:: max(1, n // 4096)]  # an evenly strided sample: levels show in 4,096 rows, and 10^6 rows stay cheap
     limit = min(GRID_LEVELS, len(sample) // 2)
     grid = any(len(np.unique(sample[:, j])) <= limit for j in range(d) if not flags[j])
-    return Kind(d, bool(flags.any()), grid)
+    levels = max((len(np.unique(X[:, j])) for j in np.nonzero(flags)[0]), default=0)  # every row: a rare level counts
+    return Kind(d, levels, grid)
 
 
 @dataclass(frozen=True)
@@ -63,19 +73,20 @@ class Route:
     acquisition: str
     d_min: int
     d_max: int
-    categorical: bool  # serves sets with categorical columns
+    categorical_levels: int | None  # serves sets whose categorical columns have at most this many levels (None: any)
     grid: bool  # serves grids and tables
 
     def serves(self, kind: Kind, cascade: bool, has_first_stage: bool) -> bool:
         """Whether this route decides a set of this kind; a cascade (``shortlist``) needs a model
         with a first stage."""
-        return (self.d_min <= kind.d <= self.d_max and (self.categorical or not kind.categorical)
+        return (self.d_min <= kind.d <= self.d_max
+                and (self.categorical_levels is None or kind.categorical_levels <= self.categorical_levels)
                 and (self.grid or not kind.grid) and (has_first_stage or not cascade))
 
 
 ROUTES = (
-    Route("v10", "pi", 3, 8, categorical=False, grid=True),
-    Route("v3", "ei", 1, 16, categorical=True, grid=True),
+    Route("v10", "pi", 3, 8, categorical_levels=3, grid=True),
+    Route("v3", "ei", 1, 16, categorical_levels=None, grid=True),
 )
 
 
@@ -88,13 +99,18 @@ def route_for(kind: Kind, cascade: bool, first_stage: tuple[bool, ...], routes=R
     return len(routes) - 1
 
 
-def routed_digest(digests) -> str:
-    """The identity of a routed optimiser: the SHA-256 of its routes' weight digests, in order."""
-    return hashlib.sha256("".join(digests).encode()).hexdigest()
+def routed_digest(digests, routes=ROUTES) -> str:
+    """The identity of a routed optimiser: the SHA-256 of its routes' weight digests and rules, in order.
+
+    The rules count as much as the weights: the same models routed otherwise (another acquisition, width
+    range or kind of set, or another :data:`GRID_LEVELS`) decide otherwise, so their benchmark runs and
+    saved campaigns must not pass for each other's."""
+    rules = [f"{r.model}:{r.acquisition}:{r.d_min}-{r.d_max}:cat={r.categorical_levels}:grid={r.grid}" for r in routes]
+    return hashlib.sha256(("".join(digests) + "|" + ";".join(rules) + f"|levels={GRID_LEVELS}").encode()).hexdigest()
 
 
 def default_identity(routes=ROUTES) -> str:
     """:func:`routed_digest` of the shipped default, from the checkpoints' configs (no weights loaded)."""
     from icee_bo.checkpoints import read_config, shipped_model_path
 
-    return routed_digest(read_config(shipped_model_path(r.model))["weights_sha256"] for r in routes)
+    return routed_digest((read_config(shipped_model_path(r.model))["weights_sha256"] for r in routes), routes)

@@ -1,13 +1,15 @@
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 from icee_bo import Optimizer
 from icee_bo.baselines import RandomSearch
 from icee_bo.benchmarks import build_tasks, initial_indices, make_task, regret_curves
 from icee_bo.checkpoints import FORMAT_VERSION, load_model, shipped_model_path, shipped_models
-from icee_bo.routing import ROUTES
+from icee_bo.routing import ROUTES, default_identity
 
 
 def test_shipped_models_are_small_and_versioned():
@@ -26,12 +28,18 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     assert opt.routes[0].model == "v10" and opt.routes[0].acquisition == "pi" and v10.cfg.d_max == 8
     assert opt.prepare(X).model is v10 and opt.prepare(X).acquisition == "pi"  # continuous, 3-8-D
     assert opt.prepare(X[:, :2]).model is v3 and opt.prepare(X[:, :2]).acquisition == "ei"  # 2-D
-    assert opt.prepare(X, np.array([False, True, False])).model is v3  # a categorical column
+    codes = X.copy()
+    codes[:, 1] = rng.integers(0, 3, 64) / 2  # a categorical column of 3 levels: v10 reads its codes
+    assert opt.prepare(codes, np.array([False, True, False])).model is v10
+    codes[:5, 1] = [0.0, 0.25, 0.5, 0.75, 1.0]  # 5 levels, two of them in one row each: v3 compares them as labels
+    assert opt.prepare(codes, np.array([False, True, False])).model is v3
+    assert opt.prepare(codes[:, :2], np.array([False, True])).model is v3  # ... and in 2-D
     grid = X.copy()
     grid[:, 1] = rng.integers(0, 5, 64) / 4  # an ordinal column with 5 repeated levels: a grid or table
     assert opt.prepare(grid).model is v10  # a numeric table of 3-8 columns
     assert opt.prepare(grid[:, :2]).model is v3  # a 2-D grid
-    assert opt.prepare(grid, np.array([True, False, False])).model is v3  # a table with a categorical column
+    assert opt.prepare(grid, np.array([False, True, False])).model is v3  # a table with a 5-level categorical column
+    assert opt.prepare(np.column_stack([grid, rng.integers(0, 2, 64)]), np.array([False] * 3 + [True])).model is v10
     assert opt.prepare(rng.random((64, 12))).model is v3  # d > 8
     assert opt.prepare(rng.random((16, 3))).model is v10  # few rows, all distinct: still continuous
     assert Optimizer(shortlist="auto").prepare(X).model.cfg.screen  # the cascade needs a first stage
@@ -58,6 +66,22 @@ def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
             r = RandomSearch().minimize(f, task.X, budget=budget, seed=s, initial_indices=init, by_index=True)
             rand.append(regret_curves(task.values, r.indices)[0][-1])
     assert np.mean(icee) < 0.5 * np.mean(rand), (np.mean(icee), np.mean(rand))
+
+
+def test_the_v10_route_reads_categorical_codes_as_coordinates():
+    # v10 has no categorical inputs: a flagged column's codes are scored as the ordinal coordinate they are
+    rng = np.random.default_rng(1)
+    X = np.column_stack([rng.random(200), rng.integers(0, 3, 200) / 2, rng.random(200)])
+    index, y = rng.choice(200, 12, replace=False), rng.standard_normal(12)
+    routed, alone = Optimizer(), Optimizer(model="v10")
+    flagged = routed.prepare(X, np.array([False, True, False]))
+    assert flagged.cat is None  # no flags reach a model that cannot read them
+    assert torch.equal(routed.log_scores(flagged, index, y), alone.log_scores(alone.prepare(X), index, y))
+    # relabelling the levels moves the coordinate, so (unlike v3's) the scores change
+    relabelled = X.copy()
+    relabelled[:, 1] = np.array([2, 0, 1])[np.rint(X[:, 1] * 2).astype(int)] / 2
+    other = routed.log_scores(routed.prepare(relabelled, np.array([False, True, False])), index, y)
+    assert not torch.allclose(other, routed.log_scores(flagged, index, y))
 
 
 def test_v3_decisions_are_invariant_to_increasing_transforms():
@@ -96,3 +120,14 @@ def test_a_campaign_saved_with_the_old_default_names_the_model_to_load_it_with(t
         Campaign.load(tmp_path / "c.json")
     again = Campaign.load(tmp_path / "c.json", optimizer=Optimizer(model="v3"))
     assert again.history[0]["value"] == 1.0
+
+
+def test_the_default_identity_changes_with_its_routing_rules_not_only_its_weights():
+    # the same weights routed otherwise decide otherwise: benchmark runs are keyed by this identity and a
+    # saved campaign is checked against it, so a routing change must not pass for the routing before it
+    base = default_identity()
+    assert Optimizer().digest() == base
+    for change in (dict(categorical_levels=5), dict(acquisition="ei"), dict(d_min=2),
+                   dict(grid=not ROUTES[0].grid)):
+        assert default_identity((replace(ROUTES[0], **change),) + ROUTES[1:]) != base, change
+    assert default_identity(ROUTES[::-1]) != base  # the order decides which route serves a set first
