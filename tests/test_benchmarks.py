@@ -171,3 +171,18 @@ def test_relabelled_tables_permute_only_the_categorical_codes():
     t, t0 = make_task(svc), load_table("sklearn-grids", "svc-breast-cancer")
     numeric = [j for j in range(t.X.shape[1]) if j not in t.categorical]
     assert np.array_equal(t.X[:, numeric], t0.X[:, numeric])
+
+
+def test_a_nominal_column_is_an_ordered_one_declared_categorical():
+    spec = build_tasks("sklearn-grids", datasets=["hgb-breast-cancer"], nominal={"hgb-breast-cancer": ["max_leaf_nodes"]},
+                       level_orders=(0, 2))
+    t0, t2 = make_task(spec[0]), make_task(spec[1])
+    base = load_table("sklearn-grids", "hgb-breast-cancer")
+    j = base.params.index("max_leaf_nodes")
+    assert t0.categorical == t2.categorical == (j,) and t0.design_key == t2.design_key == "hgb-breast-cancer"
+    # the levels become their ranks 0..3 (order kept at level order 0), then relabelled; the other columns stay
+    assert np.array_equal(t0.X[:, j], np.unique(base.X[:, j], return_inverse=True)[1])
+    assert sorted(set(zip(t0.X[:, j].tolist(), t2.X[:, j].tolist()))) != [(k, k) for k in range(4)]
+    assert np.array_equal(np.delete(t2.X, j, 1), np.delete(base.X, j, 1)) and np.array_equal(t2.values, base.mean)
+    with pytest.raises(Exception, match="no column 'nope'"):
+        make_task({**spec[0], "nominal": ["nope"]})

@@ -76,6 +76,12 @@ SCOREBOARD = (
     # default that reads a category's codes as a number must not win by the tables' own (alphabetical) order
     ScoreSuite("sklearn-grids-relabelled", "sklearn-grids", {"level_orders": (1, 2, 3, 4, 5)}, 100, (0,), (0,), None, d=5),
     ScoreSuite("nasbench201-relabelled", "nasbench201", {"level_orders": (1, 2, 3)}, 100, (0, 1, 2), (0,), None, d=6),
+    # ordered grid columns of 4 and 5 levels declared categorical and relabelled: where reading codes as numbers
+    # (v10) against comparing them as labels (v3) is decided for columns of more than 3 levels
+    ScoreSuite("sklearn-grids-nominal", "sklearn-grids",
+               {"datasets": ["hgb-breast-cancer", "extratrees-make-classification", "sgd-digits"],
+                "nominal": {"hgb-breast-cancer": ["max_leaf_nodes"], "extratrees-make-classification": ["max_features"],
+                            "sgd-digits": ["l1_ratio"]}, "level_orders": (1, 2, 3, 4, 5)}, 100, (0,), (0,), None, d=5),
 )
 
 

@@ -122,19 +122,29 @@ def _relabelled(X: np.ndarray, categorical: np.ndarray, order: int) -> np.ndarra
     return X
 
 
-def _hpo_task(benchmark: str, dataset: str, noisy: bool, level_order: int = 0) -> Task:
+def _hpo_task(benchmark: str, dataset: str, noisy: bool, level_order: int = 0, nominal=()) -> Task:
     from icee_bo.benchmarks.hpo_tables import load_table
 
     t = load_table(benchmark, dataset)
-    X = t.X if level_order == 0 else _relabelled(t.X, t.categorical, level_order)
+    categorical = t.categorical.copy()
+    for name in nominal:  # an ordered column declared categorical: its levels become codes 0..L-1
+        if name not in t.params:
+            raise InputError(f"{dataset} has no column {name!r}; its columns are {t.params}")
+        j = t.params.index(name)
+        categorical[j] = True
+    X = t.X.copy()
+    for j in np.nonzero(categorical & ~t.categorical)[0]:
+        X[:, j] = np.unique(X[:, j], return_inverse=True)[1]
+    X = X if level_order == 0 else _relabelled(X, categorical, level_order)
     observe = _exact(t.mean)
     if noisy:
         def observe(i, rng, s=t.samples):
             row = s[i][~np.isnan(s[i])]  # the seeds this configuration has
             return float(row[rng.integers(len(row))])
     name = f"{dataset}{'-noisy' if noisy else ''}"
-    return Task(benchmark, f"{name}-order{level_order}" if level_order else name, X, t.mean, observe, design_key=name,
-                categorical=tuple(int(j) for j in np.nonzero(t.categorical)[0]))
+    label = name + "".join(f"-{c}-nominal" for c in nominal) + (f"-order{level_order}" if level_order else "")
+    return Task(benchmark, label, X, t.mean, observe, design_key=name,
+                categorical=tuple(int(j) for j in np.nonzero(categorical)[0]))
 
 
 def make_task(spec: dict) -> Task:
@@ -145,13 +155,14 @@ def make_task(spec: dict) -> Task:
     if kind == "synthetic":
         return _synthetic_task(spec["name"], spec["dim"], spec["n"], spec["design"], spec["k"])
     if kind == "hpo":
-        return _hpo_task(spec["benchmark"], spec["dataset"], spec["noisy"], spec.get("level_order", 0))
+        return _hpo_task(spec["benchmark"], spec["dataset"], spec["noisy"], spec.get("level_order", 0),
+                         tuple(spec.get("nominal", ())))
     raise InputError(f"Unknown task kind {kind!r}")
 
 
 def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: str = "in",
                 functions=None, design: str = "random", datasets=None, noisy: bool = False,
-                standard_dims_only: bool = False, level_orders=(0,)) -> list[dict]:
+                standard_dims_only: bool = False, level_orders=(0,), nominal=None) -> list[dict]:
     """Task specs of one suite.
 
     Args:
@@ -165,6 +176,8 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
         level_orders: tables: one task per dataset and order; ``0`` keeps the table's own order of each
             categorical column's levels, ``k > 0`` relabels them by permutations drawn from ``k`` (the
             same rows and values: a method that reads categories as labels decides alike on every order).
+        nominal: tables: ``{dataset: [column, ...]}``, ordered columns to declare categorical (so that, relabelled,
+            they are unordered labels of as many levels as the column has values).
 
     Raises:
         ValueError: unknown suite, function, variant or dataset, naming the valid ones.
@@ -201,5 +214,7 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
     bad = [d for d in names if d not in valid]
     if bad:
         raise InputError(f"Unknown {suite} dataset(s) {bad}; valid names are {valid}")
-    return [{"kind": "hpo", "benchmark": suite, "dataset": d, "noisy": bool(noisy), **({"level_order": int(k)} if k else {})}
+    nominal = nominal or {}
+    return [{"kind": "hpo", "benchmark": suite, "dataset": d, "noisy": bool(noisy), **({"level_order": int(k)} if k else {}),
+             **({"nominal": list(nominal[d])} if nominal.get(d) else {})}
             for d in names for k in level_orders]
