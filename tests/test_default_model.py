@@ -131,3 +131,24 @@ def test_the_default_identity_changes_with_its_routing_rules_not_only_its_weight
                    dict(grid=not ROUTES[0].grid)):
         assert default_identity((replace(ROUTES[0], **change),) + ROUTES[1:]) != base, change
     assert default_identity(ROUTES[::-1]) != base  # the order decides which route serves a set first
+
+
+def test_a_campaign_saved_under_another_routing_says_how_to_go_on(tmp_path):
+    import hashlib
+    import json
+
+    from icee_bo import Campaign
+    from icee_bo.checkpoints import read_config
+    from icee_bo.errors import CampaignFileError
+
+    camp = Campaign(np.random.default_rng(0).random((32, 3)), seed=0)
+    camp.tell(0, 1.0)
+    camp.save(tmp_path / "c.json")
+    data = json.loads((tmp_path / "c.json").read_text())
+    # the identity stop 26 saved: the same weights, hashed without the routing rules
+    old = hashlib.sha256("".join(read_config(r.model)["weights_sha256"] for r in ROUTES).encode()).hexdigest()
+    data["settings"]["optimizer"]["model_sha256"] = old
+    (tmp_path / "c.json").write_text(json.dumps(data))
+    with pytest.raises(CampaignFileError, match=r"routing rules\) changed.*optimizer=Optimizer\(\)"):
+        Campaign.load(tmp_path / "c.json")
+    assert Campaign.load(tmp_path / "c.json", optimizer=Optimizer()).history[0]["value"] == 1.0

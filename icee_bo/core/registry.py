@@ -143,8 +143,9 @@ def proposer_from_settings(settings: dict):
             same = [n for n in shipped_models() if read_config(n)["weights_sha256"] == settings.get("model_sha256")]
             hint = (f"; it was decided by the shipped model {same[0]!r}: load it with "
                     f"optimizer=Optimizer(model={same[0]!r}, ...)") if same else ""
-            raise InputError("settings.model_sha256 is not the shipped default's: the default changed since this "
-                             f"campaign was saved (it now routes between shipped models){hint}")
+            raise InputError("settings.model_sha256 is not the shipped default's: the default (its models or its "
+                             "routing rules) changed since this campaign was saved; pass optimizer=Optimizer() to go "
+                             f"on with today's default{hint}")
         raise InputError(f"settings.model_sha256 does not match the model at {params.get('model')!r} "
                          "(it was replaced)")
     return opt
