@@ -266,15 +266,17 @@ class ICEESampler(BaseSampler):
         parts = [sobol.draw(self.n_candidates).double().numpy()]
         cat = np.array([c.categorical for c in coords])
         n_levels = np.array([s or 1 for s in sizes], dtype=float)
-        top = np.maximum(n_levels - 1, 1)  # a categorical code i is the coordinate i / (L - 1)
-        parts[0][:, cat] = np.floor(parts[0][:, cat] * n_levels[cat]) / top[cat]
+        codes_to_unit = lambda C: np.column_stack([coords[j].to_unit(C[:, k]) for k, j in enumerate(np.nonzero(cat)[0])])
+        if cat.any():
+            parts[0][:, cat] = codes_to_unit(np.floor(parts[0][:, cat] * n_levels[cat]))
         if self.n_best and self.n_local and len(hist):
             for b in hist[np.argsort(y, kind="stable")[: self.n_best]]:
                 for r in self.radii:
                     p = b + r * rng.standard_normal((self.n_local, d))
                     flip = rng.random((self.n_local, d)) < r  # categorical: change level with probability r
-                    other = rng.integers(0, n_levels[cat].astype(int), (self.n_local, cat.sum())) / top[cat]
-                    p[:, cat] = np.where(flip[:, cat], other, b[cat])
+                    if cat.any():
+                        other = codes_to_unit(rng.integers(0, n_levels[cat].astype(int), (self.n_local, cat.sum())))
+                        p[:, cat] = np.where(flip[:, cat], other, b[cat])
                     parts.append(p)
         return np.concatenate(parts)
 
