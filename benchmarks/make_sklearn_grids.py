@@ -3,7 +3,7 @@
     python benchmarks/make_sklearn_grids.py [--only NAME ...] [--list]
 
 Each table is a full grid over 3-5 hyperparameters of one estimator on one dataset that scikit-learn ships
-(or generates), 500-1,600 configurations, every one scored by K-fold cross-validation (shuffled, seed 0). It is
+(or generates), 500-1,800 configurations, every one scored by K-fold cross-validation (shuffled, seed 0). It is
 the kind of problem the users tune: few levels per column, log-spaced numbers, a categorical or boolean column,
 plateaus and ties (accuracy on a few hundred rows takes few values), irrelevant columns.
 
@@ -42,7 +42,8 @@ def _grids() -> dict:
     from sklearn.ensemble import ExtraTreesClassifier, HistGradientBoostingClassifier
     from sklearn.kernel_ridge import KernelRidge
     from sklearn.linear_model import SGDClassifier
-    from sklearn.neighbors import KNeighborsRegressor
+    from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
+    from sklearn.tree import DecisionTreeRegressor
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import MinMaxScaler, RobustScaler, StandardScaler
     from sklearn.svm import SVC
@@ -61,6 +62,18 @@ def _grids() -> dict:
         return make_pipeline(StandardScaler(), SGDClassifier(
             loss=p["loss"], penalty="elasticnet", alpha=p["alpha"], l1_ratio=p["l1_ratio"], average=p["average"],
             max_iter=p["max_iter"], random_state=0))
+
+    def knn_metric(p):
+        model = KNeighborsClassifier(n_neighbors=p["n_neighbors"], weights=p["weights"], metric=p["metric"])
+        return model if p["scaler"] == "none" else make_pipeline(scalers[p["scaler"]](), model)
+
+    def svc_kernel(p):
+        return make_pipeline(scalers[p["scaler"]](), SVC(kernel=p["kernel"], C=p["C"], gamma=p["gamma"]))
+
+    def sgd_penalty(p):
+        penalty = None if p["penalty"] == "none" else p["penalty"]
+        return make_pipeline(StandardScaler(), SGDClassifier(loss=p["loss"], penalty=penalty, alpha=p["alpha"],
+                                                             max_iter=p["max_iter"], random_state=0))
 
     return {
         "svc-breast-cancer": ("breast_cancer", "classification", svc, {
@@ -83,6 +96,20 @@ def _grids() -> dict:
             "criterion": ["gini", "entropy"]}),
         "krr-friedman1": ("make_friedman1", "regression", lambda p: make_pipeline(StandardScaler(), KernelRidge(**p)), {
             "alpha": _log(-4, 2, 13), "gamma": _log(-4, 1, 13), "kernel": ["rbf", "laplacian", "poly"]}),
+        # the grids below each have a categorical column of four unordered levels (the suite sklearn-grids-cat4)
+        "knn-metric-wine": ("wine", "classification", knn_metric, {
+            "n_neighbors": list(range(1, 31)), "weights": ["uniform", "distance"],
+            "metric": ["euclidean", "manhattan", "chebyshev", "cosine"], "scaler": ["none", "standard", "minmax"]}),
+        "svc-kernel-wine": ("wine", "classification", svc_kernel, {
+            "kernel": ["linear", "poly", "rbf", "sigmoid"], "C": _log(-2, 3, 12), "gamma": _log(-4, 1, 12),
+            "scaler": ["standard", "minmax", "robust"]}),
+        "sgd-penalty-wine": ("wine", "classification", sgd_penalty, {
+            "loss": ["hinge", "log_loss", "modified_huber", "squared_hinge"], "penalty": ["l2", "l1", "elasticnet", "none"],
+            "alpha": _log(-6, 0, 13), "max_iter": [5, 15, 40]}),
+        "tree-criterion-diabetes": ("diabetes", "regression", lambda p: DecisionTreeRegressor(random_state=0, **p), {
+            "criterion": ["squared_error", "friedman_mse", "absolute_error", "poisson"],
+            "max_depth": [1, 2, 3, 4, 6, 8, 12, 16], "min_samples_leaf": [1, 2, 5, 10, 20, 50],
+            "max_features": [0.25, 0.5, 0.75, 1.0]}),
     }
 
 

@@ -6,6 +6,7 @@ import pytest
 from icee_bo.benchmarks import build_tasks, make_task, read_records, regret_curves, run_all, summarize, summary_markdown
 from icee_bo.benchmarks import runner
 from icee_bo.benchmarks.hpo_tables import load_table
+from icee_bo.benchmarks.scoreboard import SCOREBOARD
 from icee_bo.cli import main
 
 SPECS = build_tasks("gp-prior", dims=(2,), n=64, count=2)
@@ -119,7 +120,14 @@ def test_sklearn_grids_are_committed_full_grids():
     from icee_bo.benchmarks.hpo_tables import dataset_names
 
     names = dataset_names("sklearn-grids")
-    assert len(names) == 6 and len(build_tasks("sklearn-grids")) == 6
+    assert len(names) == 10 and len(build_tasks("sklearn-grids")) == 10
+    # the scoreboard's grid suites split them: the first six, and four whose categorical column has four levels
+    suites = {e.name: e for e in SCOREBOARD}
+    six = {s["dataset"] for s in suites["sklearn-grids"].specs(quick=True)}
+    four = {s["dataset"] for s in suites["sklearn-grids-cat4"].specs(quick=True)}
+    assert len(six) == 6 and len(four) == 4 and six | four == set(names)
+    assert all(max(len(ch) for ch, c in zip(t.choices, t.categorical) if c) == 4
+               for t in (load_table("sklearn-grids", n) for n in four))
     for name in names:
         t = load_table("sklearn-grids", name)
         assert t.X.shape == (int(np.prod([len(c) for c in t.choices])), len(t.params))

@@ -56,6 +56,11 @@ class ScoreSuite:
 
 
 _V3 = "benchmarks/results/v3"
+# the sklearn-grids tables (benchmarks/make_sklearn_grids.py), by suite: the first six, and four with a categorical
+# column of four levels
+_GRIDS = ["extratrees-make-classification", "hgb-breast-cancer", "knn-diabetes", "krr-friedman1", "sgd-digits",
+          "svc-breast-cancer"]
+_GRIDS_CAT4 = ["knn-metric-wine", "sgd-penalty-wine", "svc-kernel-wine", "tree-criterion-diabetes"]
 SCOREBOARD = (
     # the gp-prior and synthetic suites are cheap, so their quick form is their full form: one seed of
     # the synthetic suite read 2-3x off its five (benchmarks/results/scoreboard/README.md)
@@ -71,10 +76,15 @@ SCOREBOARD = (
     ScoreSuite("hpobench-noisy", "hpobench", {"noisy": True}, 100, (0, 1, 2), (0,), None, f"{_V3}/hpobench-noisy"),
     ScoreSuite("fcnet-noisy", "fcnet", {"noisy": True}, 100, (0, 1), (0,), None, f"{_V3}/fcnet-noisy", d=9),
     # small grids (500-1,536 rows), so the quick form keeps all five seeds
-    ScoreSuite("sklearn-grids", "sklearn-grids", {}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=5),
+    ScoreSuite("sklearn-grids", "sklearn-grids", {"datasets": _GRIDS}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=5),
     # the same tables with each categorical column's levels relabelled at random (one task per order): a
     # default that reads a category's codes as a number must not win by the tables' own (alphabetical) order
-    ScoreSuite("sklearn-grids-relabelled", "sklearn-grids", {"level_orders": (1, 2, 3, 4, 5)}, 100, (0,), (0,), None, d=5),
+    ScoreSuite("sklearn-grids-relabelled", "sklearn-grids", {"datasets": _GRIDS, "level_orders": (1, 2, 3, 4, 5)}, 100,
+               (0,), (0,), None, d=5),
+    # grids whose categorical column has four unordered levels (a kernel, a metric, a penalty, a split criterion),
+    # in their own order and two relabellings: where the routing's limit on categorical levels is decided
+    ScoreSuite("sklearn-grids-cat4", "sklearn-grids", {"datasets": _GRIDS_CAT4, "level_orders": (0, 1, 2)}, 100,
+               (0, 1), (0, 1), None, d=4),
     ScoreSuite("nasbench201-relabelled", "nasbench201", {"level_orders": (1, 2, 3)}, 100, (0, 1, 2), (0,), None, d=6),
     # ordered grid columns of 4 and 5 levels declared categorical and relabelled: where reading codes as numbers
     # (v10) against comparing them as labels (v3) is decided for columns of more than 3 levels

@@ -8,7 +8,7 @@ Suites:
   inside their bounds.
 * ``hpobench`` / ``fcnet`` / ``nasbench201``: exhaustive HPO and NAS tables; ``--noisy``
   variants draw one seed per evaluation.
-* ``sklearn-grids``: six scikit-learn hyperparameter grids (500-1,536 configurations, 3-5 columns)
+* ``sklearn-grids``: ten scikit-learn hyperparameter grids (507-1,728 configurations, 3-5 columns)
   scored by 5-fold cross-validation, committed as JSON; ``--noisy`` draws one fold per evaluation.
 """
 
