@@ -8,6 +8,8 @@ The shipped models differ in what they can read and in where they decide well:
   order, scaled to ``[0, 1]``) as an ordered coordinate;
 * ``v3``: d <= 16 with categorical flags, trained on a prior mixing GP tasks with HPO-like tables,
   rank-only value features (decisions invariant to every increasing transform of y);
+* ``v10-s27067``: the same training run at step 27,067 (the shipped ``v10`` is its step 18,405), whose EI
+  head (a learned log-EI regression, trained on every candidate) went on improving while its PI policy did not;
 * ``v2``: v10's start, the previous model of its route (``Optimizer(model="v2")``).
 
 Chosen on the scoreboard (``benchmarks/results/scoreboard/``, issue 18) together with the held-out
@@ -24,9 +26,14 @@ categorical column's levels relabelled at random (0.30 / 0.55 / 0.68 / 0.31 agai
 better early and worse from 50 evaluations on (``benchmarks/results/scoreboard/categorical-route.md``).
 A relabelling of the levels changes v10's decisions (v3's are invariant to it): ``Optimizer(model="v3")``
 keeps that invariance.
-Everywhere else v3's EI head stays: with a categorical column of 4 or more levels, in 2-D (the shipped v10
-had 1.60x and, with noise, 3.79x v3's regret at 10 evaluations on GP functions, though 0.30x on the 2-D
-test functions), above 8 dimensions and for the cascade (v10 has no first stage).
+Continuous 2-D sets (no categorical column, no grid) go to v10-s27067's EI head: run by run it has 0.88 /
+0.76 / 0.96 of v3's regret at 10 / 25 / 50 evaluations on 100 GP functions and 0.76 / 0.90 / 0.96 on the 2-D
+test functions, but 1.60 / 1.42 / 0.86 on 30 noisy GP functions (``categorical-route.md``, "2-D"). The
+shipped v10's PI policy was worse in 2-D (1.60x and, with noise, 3.79x v3's regret at 10 on GP functions),
+and so is v10-s27067's: it settles by its first incumbent and does not leave.
+Everywhere else v3's EI head stays: with a categorical column of 4 or more levels (on four grids with such a
+column v10 had 2.2x v3's regret at 25), 1-D, 2-D grids and tables, above 8 dimensions and for the cascade
+(the v10 line has no first stage).
 
 A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
 """
@@ -85,6 +92,7 @@ class Route:
 
 
 ROUTES = (
+    Route("v10-s27067", "ei", 2, 2, categorical_levels=0, grid=False),
     Route("v10", "pi", 3, 8, categorical_levels=3, grid=True),
     Route("v3", "ei", 1, 16, categorical_levels=None, grid=True),
 )

@@ -24,10 +24,13 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     opt = Optimizer()
     rng = np.random.default_rng(0)
     X = rng.random((64, 3))
-    v10, v3 = opt.models
-    assert opt.routes[0].model == "v10" and opt.routes[0].acquisition == "pi" and v10.cfg.d_max == 8
+    late, v10, v3 = opt.models
+    assert [(r.model, r.acquisition) for r in opt.routes] == [("v10-s27067", "ei"), ("v10", "pi"), ("v3", "ei")]
+    assert v10.cfg.d_max == 8 and late.cfg.d_max == 8
     assert opt.prepare(X).model is v10 and opt.prepare(X).acquisition == "pi"  # continuous, 3-8-D
-    assert opt.prepare(X[:, :2]).model is v3 and opt.prepare(X[:, :2]).acquisition == "ei"  # 2-D
+    assert opt.prepare(X[:, :2]).model is late and opt.prepare(X[:, :2]).acquisition == "ei"  # continuous 2-D
+    assert opt.prepare(X[:, :1]).model is v3 and opt.prepare(X[:, :1]).acquisition == "ei"  # 1-D
+    assert opt.prepare(np.column_stack([X[:, 0], rng.integers(0, 2, 64)]), np.array([False, True])).model is v3
     codes = X.copy()
     codes[:, 1] = rng.integers(0, 3, 64) / 2  # a categorical column of 3 levels: v10 reads its codes
     assert opt.prepare(codes, np.array([False, True, False])).model is v10
@@ -127,7 +130,8 @@ def test_the_default_identity_changes_with_its_routing_rules_not_only_its_weight
     # saved campaign is checked against it, so a routing change must not pass for the routing before it
     base = default_identity()
     assert Optimizer().digest() == base
-    for change in (dict(categorical_levels=5), dict(acquisition="ei"), dict(d_min=2),
+    for change in (dict(categorical_levels=5), dict(acquisition={"ei": "pi"}.get(ROUTES[0].acquisition, "ei")),
+                   dict(d_max=ROUTES[0].d_max + 1),
                    dict(grid=not ROUTES[0].grid)):
         assert default_identity((replace(ROUTES[0], **change),) + ROUTES[1:]) != base, change
     assert default_identity(ROUTES[::-1]) != base  # the order decides which route serves a set first

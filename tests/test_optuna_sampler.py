@@ -277,4 +277,4 @@ def test_categorical_codes_reach_the_optimizer_inside_the_unit_cube():
     for X, cat in seen:
         k = int(np.nonzero(cat)[0][0])
         assert set(np.unique(X[:, k])) <= {0.0, 0.5, 1.0} and X.min() >= 0 and X.max() <= 1
-        assert opt.route(X, cat) == 0  # the v10 route
+        assert opt.routes[opt.route(X, cat)].model == "v10"
