@@ -23,7 +23,7 @@ import torch
 
 from icee_bo.config import load_config
 from icee_bo.data import make_batch
-from icee_bo.training import flush_denormals
+from icee_bo.denormals import flush_denormals
 from icee_bo.model import ICEEModel
 from icee_bo.training.objective import batch_loss
 

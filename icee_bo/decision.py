@@ -16,6 +16,7 @@ import torch
 import torch.nn.functional as F
 
 from icee_bo.core.params import is_int
+from icee_bo.denormals import flush_denormals
 from icee_bo.errors import DecisionError, InputError
 from icee_bo.model import PREDICTIVE_ACQUISITIONS, ICEEModel
 
@@ -63,8 +64,10 @@ def intra_op_threads(threads: int | None):
 @contextlib.contextmanager
 def scoring_context(threads: int | None):
     """What every model evaluation of a decision runs inside: ``threads`` intra-op threads
-    (:func:`intra_op_threads`) and no autograd."""
-    with intra_op_threads(threads), torch.inference_mode():
+    (:func:`intra_op_threads`), denormal floats flushed to zero on the calling thread
+    (:func:`~icee_bo.denormals.flush_denormals`: far keys' attention weights would otherwise fall into
+    them) and no autograd."""
+    with intra_op_threads(threads), flush_denormals(), torch.inference_mode():
         yield
 
 

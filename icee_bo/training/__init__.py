@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from contextlib import ExitStack, closing, contextmanager
+from contextlib import ExitStack, closing
 from pathlib import Path
 
 import torch
@@ -38,6 +38,7 @@ import torch
 from icee_bo.checkpoints import save_model
 from icee_bo.config import TrainConfig
 from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
+from icee_bo.denormals import flush_denormals
 from icee_bo.errors import InputError, TrainingError
 from icee_bo.model import ICEEModel
 from icee_bo.training.interrupts import CHECKPOINT_NEARLY_DONE, final_validation, sigint_deferred, sigterm_flag
@@ -46,7 +47,7 @@ from icee_bo.training.progress import Progress
 from icee_bo.training.run import METRICS, RESUMABLE_CHANGES, TRAINER_STATE, Run, save_checkpoint, start_run
 from icee_bo.training.validation import validation_auc
 
-__all__ = ["batch_loss", "validation_auc", "train", "TrainingError", "TRAINER_STATE", "METRICS", "RESUMABLE_CHANGES", "flush_denormals"]
+__all__ = ["batch_loss", "validation_auc", "train", "TrainingError", "TRAINER_STATE", "METRICS", "RESUMABLE_CHANGES"]
 
 
 class _Objective(torch.nn.Module):
@@ -140,30 +141,6 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         interrupted = _finish(run, val_sampler, log, final_record) or interrupted
     return {"steps": run.step, "loss": run.loss, "best_val_auc": run.best_val if math.isfinite(run.best_val) else None,
             **log.throughput(), "interrupted": interrupted}
-
-
-def _flushing_denormals() -> bool:
-    """Whether this thread's CPU flushes denormal floats to zero (a product that would be one reads 0)."""
-    return float(torch.tensor(1e-30) * torch.tensor(1e-10)) == 0.0
-
-
-@contextmanager
-def flush_denormals():
-    """Run the block with denormal floats flushed to zero on this thread (``torch.set_flush_denormal``),
-    restoring the previous setting after.
-
-    Attention weights of far keys underflow into denormal floats, forward and backward (only the first stage
-    floors its weights, :func:`icee_bo.attention.key_softmax`), and x86 arithmetic on them is many times
-    slower: flushing them is 1.07-1.21x a training step (``benchmarks/results/speed/training.md``).
-    """
-    before = _flushing_denormals()
-    if before or not torch.set_flush_denormal(True):  # already on, or a CPU without the mode
-        yield
-        return
-    try:
-        yield
-    finally:
-        torch.set_flush_denormal(False)
 
 
 def _check_time_limit(time_limit_s) -> None:
