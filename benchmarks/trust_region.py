@@ -19,21 +19,13 @@ committed default, GP-EI and TPE runs of the same tasks and seeds (the scoreboar
 
 from __future__ import annotations
 
-import argparse
-import json
-from pathlib import Path
-
 import numpy as np
 import torch
 
+from experiment_runs import ROOT, cli, paired_with_peers, ratio_cells, run_suite
 from icee_bo import Optimizer
-from icee_bo.benchmarks.runner import initial_indices, read_records, regret_curves
-from icee_bo.benchmarks.scoreboard import floored_ratio
-from icee_bo.benchmarks.suites import make_task
 from icee_bo.decision import choose
-from icee_bo.routing import default_identity
 
-ROOT = Path(__file__).resolve().parent / "results" / "scoreboard"
 L_INIT, L_MAX, L_MIN, SUCC_TOL, K_MIN = 0.8, 1.6, 0.5**7, 3, 8
 
 
@@ -96,21 +88,7 @@ class TrustRegionOptimizer(Optimizer):
 
 
 def run(suite: str, start: int, budget: int, seeds: list[int]) -> None:
-    recs = read_records(ROOT / suite)
-    pairs = sorted({(r["task"], r["seed"]): r["spec"] for r in recs
-                    if r.get("status") == "ok" and r["method"] == "gp-ei" and r["seed"] in seeds}.items())
-    opt, out = TrustRegionOptimizer(start), []
-    for (name, seed), spec in pairs:
-        task = make_task(spec)
-        init = initial_indices(task.design_key or task.name, len(task.X), seed, 1)
-        obs_rng = np.random.default_rng([seed, 99])
-        res = opt.minimize(lambda i: task.observe(i, obs_rng), task.X, budget=min(budget, len(task.X)), seed=seed,
-                           initial_indices=init, by_index=True, categorical=list(task.categorical) or None)
-        frac = regret_curves(task.values, res.indices)[1]
-        out.append(dict(task=name, seed=seed, n=len(task.X), scale_free=frac.tolist(), indices=res.indices.tolist()))
-    folder = ROOT / "experiments" / f"tr-{start}"
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / f"{suite}.json").write_text(json.dumps(out))
+    run_suite(TrustRegionOptimizer(start), suite, budget, seeds, ROOT / "experiments" / f"tr-{start}" / f"{suite}.json")
 
 
 def _paired(runs: list, base: dict, b: int) -> str:
@@ -125,49 +103,15 @@ def _paired(runs: list, base: dict, b: int) -> str:
 
 
 def table(start: int) -> str:
-    ident = default_identity()
-    lines = [f"| suite | runs | budgets | TR / default, run by run (wins-losses) | TR / default | TR / GP-EI | "
+    lines = ["| suite | runs | budgets | TR / default, run by run (wins-losses) | TR / default | TR / GP-EI | "
              "default / GP-EI | TR / TPE | default / TPE |", "|---|---|---|---|---|---|---|---|---|"]
     for f in sorted((ROOT / "experiments" / f"tr-{start}").glob("*.json")):
-        suite, runs = f.stem, json.loads(f.read_text())
-        base = {}
-        for r in read_records(ROOT / suite):
-            if r.get("status") == "ok" and (r["method"] in ("gp-ei", "tpe") or (r["method"] == "icee-greedy" and r.get("model") == ident)):
-                base[(r["method"], r["task"], r["seed"])] = r["scale_free"]
-        runs = [r for r in runs if all((m, r["task"], r["seed"]) in base for m in ("icee-greedy", "gp-ei", "tpe"))]
-        n = float(np.mean([r["n"] for r in runs]))
-        budgets = [b for b in (10, 25, 50, 100) if b <= len(runs[0]["scale_free"])]
-        mean = lambda src, b: float(np.mean([src(r)[b - 1] for r in runs]))
-        cols = {name: [] for name in ("ref", "sub_gp", "ref_gp", "sub_tpe", "ref_tpe")}
-        for b in budgets:
-            sub = mean(lambda r: r["scale_free"], b)
-            ref, gp, tpe = (mean(lambda r, m=m: base[(m, r["task"], r["seed"])], b) for m in ("icee-greedy", "gp-ei", "tpe"))
-            pairs = ((sub, ref), (sub, gp), (ref, gp), (sub, tpe), (ref, tpe))
-            for name, v in zip(cols, (floored_ratio(a, b, n) for a, b in pairs)):
-                cols[name].append(f"{v:.2f}")
+        runs, base, budgets = paired_with_peers(f)
         paired = " / ".join(_paired(runs, base, b) for b in budgets)
-        lines.append(f"| {suite} | {len(runs)} | {'/'.join(map(str, budgets))} | {paired} | "
-                     + " | ".join(" / ".join(v) for v in cols.values()) + " |")
+        lines.append(f"| {f.stem} | {len(runs)} | {'/'.join(map(str, budgets))} | {paired} | "
+                     + " | ".join(ratio_cells(runs, base, budgets)) + " |")
     return "\n".join(lines)
 
 
-def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = p.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run")
-    r.add_argument("--suite", required=True)
-    r.add_argument("--start", type=int, default=10)
-    r.add_argument("--budget", type=int, default=50)
-    r.add_argument("--seeds", type=int, nargs="+", default=[0])
-    t = sub.add_parser("table")
-    t.add_argument("--start", type=int, default=10)
-    a = p.parse_args()
-    torch.set_num_threads(1)
-    if a.cmd == "run":
-        run(a.suite, a.start, a.budget, a.seeds)
-    else:
-        print(table(a.start))
-
-
 if __name__ == "__main__":
-    main()
+    cli(__doc__, "start", 10, run, table)
