@@ -16,9 +16,15 @@ import torch
 __all__ = ["flush_denormals", "flushing_denormals"]
 
 
+_SMALL = 1e-300  # a module constant, so the product below is computed at run time, not folded at compile time
+
+
 def flushing_denormals() -> bool:
-    """Whether this thread's CPU flushes denormal floats to zero (a product that would be one reads 0)."""
-    return float(torch.tensor(1e-30) * torch.tensor(1e-10)) == 0.0
+    """Whether this thread's CPU flushes denormal floats to zero (a product that would be one reads 0).
+
+    A Python float product runs on the same thread's floating-point unit, under the same mode, in about 0.1 us
+    (two torch tensors took about 10 us): this is checked on every decision."""
+    return _SMALL * 1e-10 == 0.0
 
 
 @contextmanager
