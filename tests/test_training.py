@@ -5,6 +5,7 @@ import socket
 import subprocess
 import sys
 import tomllib
+import warnings
 
 import pytest
 import torch
@@ -133,12 +134,28 @@ def test_two_process_gloo_ddp_matches_single_process(tmp_path):
         assert torch.allclose(v, w, atol=1e-5), k
 
 
+def test_bf16_on_a_cpu_without_native_bf16_warns_that_it_is_slow(tmp_path, monkeypatch):
+    # AMD's AVX2 parts emulate bf16: a --bf16 run there trained 4x slower than fp32 with no word said
+    info = tmp_path / "cpuinfo"
+    info.write_text("flags\t\t: fpu avx avx2 avx512f\n")
+    assert not training.cpu_has_native_bf16(str(info))
+    info.write_text("flags\t\t: fpu avx2 avx512_bf16 amx_tile\n")
+    assert training.cpu_has_native_bf16(str(info))
+    assert training.cpu_has_native_bf16(str(tmp_path / "absent"))  # not Linux: nothing to go on, no warning
+    monkeypatch.setattr(training, "cpu_has_native_bf16", lambda: False)
+    cfg = dataclasses.replace(TINY, steps=5)
+    with pytest.warns(UserWarning, match="without AMX or AVX-512 BF16"):
+        training.train(cfg, tmp_path / "run", progress=False, bf16=True)
+
+
 def test_bf16_training_lowers_loss_and_keeps_the_attention_in_fp32(tmp_path):
     cfg = dataclasses.replace(TINY, steps=150)
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         init = ICEEModel(cfg.model)
-    training.train(cfg, tmp_path, progress=False, bf16=True)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a CPU without native bf16 warns (the next test)
+        training.train(cfg, tmp_path, progress=False, bf16=True)
     assert _held_out_loss(load_model(tmp_path), cfg) < 0.85 * _held_out_loss(init, cfg)
     # under the autocast the linear layers run in bf16 but the distance bias and softmax in fp32: with
     # sharp kernels (logits of hundreds) the loss moves by 3e-4 of itself; with them in bf16, by 4e-3

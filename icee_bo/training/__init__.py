@@ -30,6 +30,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import warnings
 from contextlib import ExitStack, closing
 from pathlib import Path
 
@@ -111,6 +112,9 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     out = Path(out)
     source = source if source is not None else prior_batches(cfg)
     run = start_run(cfg, out, resume, device, progress, _Objective)
+    if bf16 and run.dev.type == "cpu" and not cpu_has_native_bf16():
+        warnings.warn("bf16=True on a CPU without AMX or AVX-512 BF16 (no amx_bf16 / avx512_bf16 in /proc/cpuinfo): "
+                      "torch emulates bf16 here, and training runs several times slower than in fp32", stacklevel=2)
     autocast = lambda: _autocast(run.dev, bf16)
     interrupted, final_record = False, None
     with ExitStack() as stack, flush_denormals():
@@ -172,6 +176,15 @@ def _train_step(run: Run, source: BatchSource, log: Progress, autocast) -> None:
     run.sched.step()
     run.step += 1  # from here on the model holds this step: a checkpoint says so
     log.count(tb - ta, time.time() - tb, cfg.batch_size * cfg.prefixes)
+
+
+def cpu_has_native_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool:
+    """Whether this CPU computes bf16 matmuls natively (AMX or AVX-512 BF16); True where it cannot be read."""
+    try:
+        flags = set(Path(cpuinfo).read_text().split())
+    except OSError:
+        return True  # not Linux: no grounds to warn
+    return bool(flags & {"amx_bf16", "avx512_bf16"})
 
 
 def _autocast(dev: torch.device, bf16_cpu: bool):
