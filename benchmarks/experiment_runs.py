@@ -1,4 +1,4 @@
-"""What the decision-rule experiments share (``pool_subsample.py``, ``trust_region.py``): run a modified default
+"""What the decision-rule experiments share (``pool_subsample.py``, ``trust_region.py``, ``acquisition_switch.py``): run a modified default
 on a suite's committed tasks, seeds and first points, and set its runs against the committed default, GP-EI and
 TPE runs of the same tasks."""
 
@@ -61,6 +61,32 @@ def ratio_cells(runs: list, base: dict, budgets: list[int]) -> list[str]:
         for col, (a, c) in zip(cols, ((mine, ref), (mine, gp), (ref, gp), (mine, tpe), (ref, tpe))):
             col.append(f"{floored_ratio(a, c, n):.2f}")
     return [" / ".join(c) for c in cols]
+
+
+def paired_geomean(runs: list, base: dict, b: int) -> str:
+    """Geometric mean over runs of experiment / default regret at ``b`` (each floored at half a candidate), and
+    the wins-losses."""
+    logs = []
+    for r in runs:
+        floor = 0.5 / r["n"]
+        a, ref = max(r["scale_free"][b - 1], floor), max(base[(PEERS[0], r["task"], r["seed"])][b - 1], floor)
+        logs.append(np.log(a / ref))
+    logs = np.array(logs)
+    return f"{np.exp(logs.mean()):.2f} ({int((logs < 0).sum())}-{int((logs > 0).sum())})"
+
+
+def paired_table(folder: Path, name: str) -> str:
+    """A table of every suite's runs in ``folder`` (one ``<suite>.json`` each) against the default run by run
+    (:func:`paired_geomean`) and the scoreboard's ratios of mean regret (:func:`ratio_cells`); ``name`` heads the
+    experiment's columns."""
+    lines = [f"| suite | runs | budgets | {name} / default, run by run (wins-losses) | {name} / default | "
+             f"{name} / GP-EI | default / GP-EI | {name} / TPE | default / TPE |", "|---|---|---|---|---|---|---|---|---|"]
+    for f in sorted(folder.glob("*.json")):
+        runs, base, budgets = paired_with_peers(f)
+        paired = " / ".join(paired_geomean(runs, base, b) for b in budgets)
+        lines.append(f"| {f.stem} | {len(runs)} | {'/'.join(map(str, budgets))} | {paired} | "
+                     + " | ".join(ratio_cells(runs, base, budgets)) + " |")
+    return "\n".join(lines)
 
 
 def cli(doc: str, knob: str, default: int, run, table) -> None:

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from experiment_runs import ROOT, cli, paired_with_peers, ratio_cells, run_suite
+from experiment_runs import ROOT, cli, paired_table, run_suite
 from icee_bo import Optimizer
 from icee_bo.decision import choose
 
@@ -91,26 +91,8 @@ def run(suite: str, start: int, budget: int, seeds: list[int]) -> None:
     run_suite(TrustRegionOptimizer(start), suite, budget, seeds, ROOT / "experiments" / f"tr-{start}" / f"{suite}.json")
 
 
-def _paired(runs: list, base: dict, b: int) -> str:
-    """Geometric mean over runs of TR / default regret at ``b`` (floored at half a candidate), and wins/losses."""
-    logs = []
-    for r in runs:
-        floor = 0.5 / r["n"]
-        a, ref = max(r["scale_free"][b - 1], floor), max(base[("icee-greedy", r["task"], r["seed"])][b - 1], floor)
-        logs.append(np.log(a / ref))
-    logs = np.array(logs)
-    return f"{np.exp(logs.mean()):.2f} ({int((logs < 0).sum())}-{int((logs > 0).sum())})"
-
-
 def table(start: int) -> str:
-    lines = ["| suite | runs | budgets | TR / default, run by run (wins-losses) | TR / default | TR / GP-EI | "
-             "default / GP-EI | TR / TPE | default / TPE |", "|---|---|---|---|---|---|---|---|---|"]
-    for f in sorted((ROOT / "experiments" / f"tr-{start}").glob("*.json")):
-        runs, base, budgets = paired_with_peers(f)
-        paired = " / ".join(_paired(runs, base, b) for b in budgets)
-        lines.append(f"| {f.stem} | {len(runs)} | {'/'.join(map(str, budgets))} | {paired} | "
-                     + " | ".join(ratio_cells(runs, base, budgets)) + " |")
-    return "\n".join(lines)
+    return paired_table(ROOT / "experiments" / f"tr-{start}", "TR")
 
 
 if __name__ == "__main__":
