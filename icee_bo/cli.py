@@ -212,8 +212,8 @@ def _scale(args: argparse.Namespace) -> int:
     for name in methods:
         byn = [(r["n"], r["seconds"]) for r in rows if r["method"] == name and r["t"] == args.t]
         byt = [(r["t"], r["seconds"]) for r in rows if r["method"] == name and r["n"] == args.n]
-        result["exponents"][name] = {"N": growth_exponent(*zip(*byn)) if len(byn) > 1 else None,
-                                     "t": growth_exponent(*zip(*byt)) if len(byt) > 1 else None}
+        result["exponents"][name] = {"N": growth_exponent(*zip(*byn)) if byn else None,
+                                     "t": growth_exponent(*zip(*byt)) if byt else None}
     base = [m for m in methods if m.startswith("gp")]
     for b in base:
         for m in methods:

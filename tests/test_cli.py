@@ -75,3 +75,13 @@ def test_killing_a_parallel_bench_leaves_no_workers(tmp_path):
     time.sleep(1)
     alive = [k for k in kids if os.path.exists(f"/proc/{k}") and open(f"/proc/{k}/stat").read().split()[2] != "Z"]
     assert alive == []
+
+
+def test_scale_reports_no_growth_exponent_from_one_size_measured_twice():
+    # the speed tables measure N = 1,024 twice in one run: a slope fitted to two equal sizes was printed as a
+    # growth exponent (-0.36), with numpy's RankWarning as the only hint
+    from icee_bo.benchmarks import growth_exponent
+
+    assert growth_exponent([1024, 1024], [0.0073, 0.0071]) is None
+    assert growth_exponent([1024], [0.0073]) is None
+    assert abs(growth_exponent([100, 200, 400], [1.0, 4.0, 16.0]) - 2.0) < 1e-9

@@ -79,9 +79,13 @@ def campaign_decision_time(method, n: int, steps: int = 100, d: int = 2, seed: i
             "wall_s": wall}
 
 
-def growth_exponent(xs, ys) -> float:
-    """Slope of log(time) against log(size): time ~ size^slope."""
-    return float(np.polyfit(np.log(np.asarray(xs, float)), np.log(np.asarray(ys, float)), 1)[0])
+def growth_exponent(xs, ys) -> float | None:
+    """Slope of log(time) against log(size): time ~ size^slope; None with fewer than two distinct sizes
+    (a size measured twice has no slope)."""
+    xs = np.asarray(xs, float)
+    if len(np.unique(xs)) < 2:
+        return None
+    return float(np.polyfit(np.log(xs), np.log(np.asarray(ys, float)), 1)[0])
 
 
 def optuna_ask_time(sampler: str, t: int, d: int = 2, repeats: int = 5, seed: int = 0) -> float:
