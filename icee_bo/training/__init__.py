@@ -112,10 +112,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     out = Path(out)
     source = source if source is not None else prior_batches(cfg)
     run = start_run(cfg, out, resume, device, progress, _Objective)
-    if bf16 and run.dev.type == "cpu" and not cpu_has_native_bf16():
-        warnings.warn("bf16=True on a CPU without AMX or AVX-512 BF16 (no amx_bf16 / avx512_bf16 in /proc/cpuinfo): "
-                      "torch emulates bf16 here, and training runs several times slower than in fp32", stacklevel=2)
-    autocast = lambda: _autocast(run.dev, bf16)
+    autocast = _autocast_factory(run.dev, bf16)
     interrupted, final_record = False, None
     with ExitStack() as stack, flush_denormals():
         stop_signal = stack.enter_context(sigterm_flag(run.rank == 0))
@@ -185,6 +182,14 @@ def cpu_has_native_bf16(cpuinfo: str = "/proc/cpuinfo") -> bool:
     except OSError:
         return True  # not Linux: no grounds to warn
     return bool(flags & {"amx_bf16", "avx512_bf16"})
+
+
+def _autocast_factory(dev: torch.device, bf16_cpu: bool):
+    """A callable giving each step's autocast context; warns once where the CPU would emulate bf16."""
+    if bf16_cpu and dev.type == "cpu" and not cpu_has_native_bf16():
+        warnings.warn("bf16=True on a CPU without AMX or AVX-512 BF16 (no amx_bf16 / avx512_bf16 in /proc/cpuinfo): "
+                      "torch emulates bf16 here, and training runs several times slower than in fp32", stacklevel=3)
+    return lambda: _autocast(dev, bf16_cpu)
 
 
 def _autocast(dev: torch.device, bf16_cpu: bool):
