@@ -24,7 +24,7 @@ __all__ = ["TrainConfig", "OBJECTIVES", "WEIGHTINGS", "config_from_dict", "confi
 
 OBJECTIVES = ("dense", "sparse")
 WEIGHTINGS = ("importance", "none")
-TARGETS = ("sampled", "exact")
+TARGETS = ("sampled", "exact", "exact-latent")
 
 
 @dataclass(frozen=True)
@@ -37,8 +37,9 @@ class TrainConfig:
             or ``"sparse"`` (the paper's one action per step, softmax likelihood).
         weighting: ``"importance"`` (U(a)/π(a), unbiased) or ``"none"`` (ICEE-biased);
             used by the sparse objective.
-        targets: dense labels ``"sampled"`` (the outcome) or ``"exact"`` (its exact posterior
-            expectation under the task's true hyperparameters where known; see :mod:`icee_bo.data`).
+        targets: dense labels ``"sampled"`` (the outcome), ``"exact"`` (its exact posterior
+            expectation under the task's true hyperparameters where known; see :mod:`icee_bo.data`) or
+            ``"exact-latent"`` (on noisy tasks, of the latent function's improvement on the plug-in incumbent).
         ei_weight: weight of the EI head's loss (models with ``ei_head``).
         pred_weight: weight of the predictive head's cross-entropy (models with ``predictive_bars``).
         steps: optimiser steps.

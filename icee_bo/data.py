@@ -14,6 +14,9 @@ Dense targets, per query candidate ``a`` of a history ``H`` with incumbent ``y*`
   hyperparameters θ (``targets="exact"``, GP tasks, also under an output warp, which keeps the
   values' order: the PI of the unwarped values; the others keep the sampled label). Both have
   the same expectation given ``H``; the exact one has far less variance (Rao-Blackwellisation).
+  ``targets="exact-latent"`` labels noisy GP tasks by the latent function instead: ``P(f(a) < min_j
+  E[f(x_j) | H])``, the plug-in incumbent of noisy BO, where ``"exact"`` asks whether the next *observed*
+  value beats the lowest observed one, a lucky draw under noise, which rewards staying near it.
 * ``improvement``: the graded return-to-go ``max(0, y* - y(a))`` (or its exact expectation,
   ``EI(a | H, θ)``) in units of the history's standard deviation
   (:func:`icee_bo.model.value_scale`), the EI head's target; ``imp_weight`` per sequence
@@ -90,8 +93,22 @@ def data_generator(seed: int, step: int) -> torch.Generator:
     return torch.Generator().manual_seed((seed * 1_000_003 + step) % (2**63 - 1))
 
 
+def _latent_plug_in(xh, yh, valid, var, inc, m_h, gp) -> tuple[torch.Tensor, torch.Tensor]:
+    """For ``targets="exact-latent"``: on noisy tasks, the variance of the latent ``f(a)`` (the noise variance
+    taken out of the observed value's ``var`` ``(S, Q)``) and the plug-in incumbent ``min_j E[f(x_j) | H]``
+    ``(S,)`` (the posterior mean at the evaluated points, ``m_h`` their prior mean) instead of ``inc``, the
+    lowest observed value; noise-free tasks keep both. ``gp``: the kernel arguments of ``posterior_predictive``."""
+    nv = gp[3].to(torch.float64).square()
+    noisy = nv > 0
+    mean_h, _ = posterior_predictive(xh, yh, valid, xh, *gp)
+    plug_in = torch.where(valid, mean_h + m_h, math.inf).min(-1).values
+    latent_var = (var - nv.unsqueeze(1)).clamp_min(1e-12 * gp[1].to(torch.float64).unsqueeze(1))
+    return torch.where(noisy.unsqueeze(1), latent_var, var), torch.where(noisy, plug_in, inc)
+
+
 def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq: torch.Tensor, xh: torch.Tensor,
-                  yh: torch.Tensor, valid: torch.Tensor, incumbent: torch.Tensor, exact: bool) -> tuple[torch.Tensor, ...]:
+                  yh: torch.Tensor, valid: torch.Tensor, incumbent: torch.Tensor, exact: bool,
+                  latent: bool = False) -> tuple[torch.Tensor, ...]:
     """PI, EI and predictive labels of the queries ``qi`` ``(B, P, Q)`` (histories ``hist_idx``
     ``(B, P, T)``); see the module docstring."""
     B, P, Q = qi.shape
@@ -117,11 +134,12 @@ def _dense_labels(tasks: TaskBatch, qi: torch.Tensor, hist_idx: torch.Tensor, xq
             m = tasks.mean.unsqueeze(1).expand(B, P, -1)
             m_h = m.gather(-1, hist_idx).reshape(S, -1)
             m_q = m.gather(-1, qi).reshape(S, Q)
-        mean, var = posterior_predictive(xh, yh_gp - m_h, valid, xq, rep(tasks.lengthscale), rep(tasks.outputscale),
-                                         rep(tasks.kernel), rep(tasks.noise_std),
-                                         None if tasks.cat is None else rep(tasks.cat))
+        gp = (rep(tasks.lengthscale), rep(tasks.outputscale), rep(tasks.kernel), rep(tasks.noise_std),
+              None if tasks.cat is None else rep(tasks.cat))
+        mean, var = posterior_predictive(xh, yh_gp - m_h, valid, xq, *gp)
         mean = mean + m_q
-        pi, ei = exact_expected_improvement(mean, var, inc_gp)
+        var_pi, inc_pi = _latent_plug_in(xh, yh_gp - m_h, valid, var, inc_gp, m_h, gp) if latent else (var, inc_gp)
+        pi, ei = exact_expected_improvement(mean, var_pi, inc_pi)  # the predictive head keeps the observed var
         use = rep(tasks.exact).unsqueeze(1)
         target, gain = torch.where(rep(pi_exact).unsqueeze(1), pi, target), torch.where(use, ei, gain)
         centre, spread = torch.where(use, mean, y_q), torch.where(use, var.sqrt(), 0.0)
@@ -177,7 +195,7 @@ def make_batch(cfg, step: int, sampler: TaskSampler | None = None) -> Batch:
         batch.xq = tasks.x.unsqueeze(1).expand(B, P, N, D).gather(2, qi.unsqueeze(-1).expand(-1, -1, -1, D)).reshape(S, Q, D)
         batch.target, batch.improvement, batch.imp_weight, batch.exact, batch.pred_mean, batch.pred_std = _dense_labels(
             tasks, qi, hist.unsqueeze(1).expand(B, P, T), batch.xq, batch.xh, batch.yh, batch.valid, incumbent,
-            cfg.targets == "exact")
+            cfg.targets.startswith("exact"), cfg.targets == "exact-latent")
     else:
         batch.xq = rep(tasks.x)
         batch.q_valid = ~evaluated.reshape(S, N)

@@ -175,3 +175,31 @@ def test_bowl_centre_range_moves_the_bowls_minima_inside_and_keeps_the_default_s
     assert float(face_distance(inside).mean()) > 2 * float(face_distance(old).mean())
     with pytest.raises(Exception, match="bowl_centre_range"):
         GPPriorConfig(bowl_centre_range=(1.0, 0.0))
+
+
+def test_latent_targets_label_noisy_tasks_by_the_plug_in_incumbent_and_leave_noise_free_ones_alone():
+    from icee_bo.data import _dense_labels
+    from icee_bo.priors import TaskBatch
+
+    # two 1-D tasks on the same 8 points, one noise-free and one noisy; the history is the first 4 points
+    x = torch.linspace(0, 1, 8).view(1, 8, 1).expand(2, 8, 1).float()
+    f = torch.sin(6 * x[..., 0])
+    y = f + torch.tensor([[0.0], [1.0]]) * torch.tensor([0.3, -0.4, 0.2, -0.5, 0.1, 0.0, -0.2, 0.3])
+    noise = torch.tensor([0.0, 0.4], dtype=torch.float64)
+    tasks = TaskBatch(x=x, f=f, y=y, d=torch.tensor([1, 1]), lengthscale=torch.full((2, 1), 0.3, dtype=torch.float64),
+                      outputscale=torch.ones(2, dtype=torch.float64), noise_std=noise, kernel=torch.zeros(2, dtype=torch.long),
+                      exact=torch.tensor([True, True]))
+    hist, qi = torch.arange(4).view(1, 1, 4).expand(2, 1, 4), torch.arange(4, 8).view(1, 1, 4).expand(2, 1, 4)
+    xh, xq, yh = x[:, :4], x[:, 4:], y[:, :4]
+    valid, inc = torch.ones(2, 4, dtype=torch.bool), yh.min(-1).values
+    observed = _dense_labels(tasks, qi, hist, xq, xh, yh, valid, inc, exact=True)
+    latent = _dense_labels(tasks, qi, hist, xq, xh, yh, valid, inc, exact=True, latent=True)
+    assert torch.equal(observed[0][0], latent[0][0]) and torch.equal(observed[1][0], latent[1][0])  # noise-free
+    assert all(torch.equal(a, b) for a, b in zip(observed[3:], latent[3:]))  # exact flags, predictive targets
+    # the noisy task: P(f(a) < min_j E[f(x_j) | H]) from the posterior of f, by hand
+    args = (tasks.lengthscale[1:], tasks.outputscale[1:], tasks.kernel[1:], noise[1:])
+    mu_h, _ = posterior_predictive(xh[1:], yh[1:], valid[1:], xh[1:], *args)
+    mu_q, var_q = posterior_predictive(xh[1:], yh[1:], valid[1:], xq[1:], *args)
+    z = (mu_h.min() - mu_q) / (var_q - 0.4**2).sqrt()
+    assert torch.allclose(latent[0][1].double(), 0.5 * torch.erfc(-z[0] / math.sqrt(2)), atol=1e-6)
+    assert not torch.allclose(latent[0][1], observed[0][1], atol=1e-3)
