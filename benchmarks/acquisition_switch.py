@@ -17,7 +17,7 @@ with the committed default, GP-EI and TPE runs of the same tasks and seeds (the 
 
 from __future__ import annotations
 
-from experiment_runs import ROOT, cli, paired_table, run_suite
+from experiment_runs import cli
 from icee_bo import Optimizer
 
 
@@ -38,13 +38,5 @@ class SwitchOptimizer(Optimizer):
             state.acquisition = "pi"
 
 
-def run(suite: str, start: int, budget: int, seeds: list[int]) -> None:
-    run_suite(SwitchOptimizer(start), suite, budget, seeds, ROOT / "experiments" / f"switch-{start}" / f"{suite}.json")
-
-
-def table(start: int) -> str:
-    return paired_table(ROOT / "experiments" / f"switch-{start}", "switch")
-
-
 if __name__ == "__main__":
-    cli(__doc__, "start", 25, run, table)
+    cli(__doc__, "start", 25, SwitchOptimizer, "switch", "switch")

@@ -89,9 +89,10 @@ def paired_table(folder: Path, name: str) -> str:
     return "\n".join(lines)
 
 
-def cli(doc: str, knob: str, default: int, run, table) -> None:
-    """An experiment's command line: ``run --suite S --<knob> K --budget B --seeds ...`` calls
-    ``run(suite, K, budget, seeds)``; ``table --<knob> K`` prints ``table(K)``. One thread per run."""
+def cli(doc: str, knob: str, default: int, make_optimizer, prefix: str, label: str) -> None:
+    """An experiment's command line. ``run --suite S --<knob> K --budget B --seeds ...`` runs
+    ``make_optimizer(K)`` on the suite into ``experiments/<prefix>-K/S.json``; ``table --<knob> K`` prints
+    :func:`paired_table` of that folder, ``label`` heading the experiment's columns. One thread per run."""
     import argparse
 
     import torch
@@ -107,7 +108,9 @@ def cli(doc: str, knob: str, default: int, run, table) -> None:
     t.add_argument(f"--{knob}", type=int, default=default)
     a = p.parse_args()
     torch.set_num_threads(1)
+    k = getattr(a, knob)
+    folder = ROOT / "experiments" / f"{prefix}-{k}"
     if a.cmd == "run":
-        run(a.suite, getattr(a, knob), a.budget, a.seeds)
+        run_suite(make_optimizer(k), a.suite, a.budget, a.seeds, folder / f"{a.suite}.json")
     else:
-        print(table(getattr(a, knob)))
+        print(paired_table(folder, label))

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from experiment_runs import ROOT, cli, paired_with_peers, ratio_cells, run_suite
+from experiment_runs import cli
 from icee_bo import Optimizer
 
 
@@ -42,18 +42,5 @@ class SubsetOptimizer(Optimizer):
         return np.array([int(sub[int(torch.argmax(s))])])
 
 
-def run(suite: str, k: int, budget: int, seeds: list[int]) -> None:
-    run_suite(SubsetOptimizer(k), suite, budget, seeds, ROOT / "experiments" / f"pool-{k}" / f"{suite}.json")
-
-
-def table(k: int) -> str:
-    lines = [f"| suite | runs | budgets | pool-{k} / full pool | pool-{k} / GP-EI | full pool / GP-EI | pool-{k} / TPE | full pool / TPE |",
-             "|---|---|---|---|---|---|---|---|"]
-    for f in sorted((ROOT / "experiments" / f"pool-{k}").glob("*.json")):
-        runs, base, budgets = paired_with_peers(f)
-        lines.append(f"| {f.stem} | {len(runs)} | {'/'.join(map(str, budgets))} | " + " | ".join(ratio_cells(runs, base, budgets)) + " |")
-    return "\n".join(lines)
-
-
 if __name__ == "__main__":
-    cli(__doc__, "k", 256, run, table)
+    cli(__doc__, "k", 256, SubsetOptimizer, "pool", "pool")

@@ -20,7 +20,7 @@ import math
 
 import torch
 
-from experiment_runs import ROOT, cli, paired_table, run_suite
+from experiment_runs import ROOT, cli
 from icee_bo import Optimizer
 
 SNAPSHOTS = ROOT.parents[2] / "models" / "ablation"
@@ -49,13 +49,5 @@ class MixtureOptimizer(Optimizer):
         return torch.logaddexp(norm(own), norm(other)).masked_fill(~free, -math.inf)
 
 
-def run(suite: str, step: int, budget: int, seeds: list[int]) -> None:
-    run_suite(MixtureOptimizer(step), suite, budget, seeds, ROOT / "experiments" / f"mix-{step}" / f"{suite}.json")
-
-
-def table(step: int) -> str:
-    return paired_table(ROOT / "experiments" / f"mix-{step}", "mix")
-
-
 if __name__ == "__main__":
-    cli(__doc__, "step", 38833, run, table)
+    cli(__doc__, "step", 38833, MixtureOptimizer, "mix", "mix")

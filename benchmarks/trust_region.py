@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from experiment_runs import ROOT, cli, paired_table, run_suite
+from experiment_runs import cli
 from icee_bo import Optimizer
 from icee_bo.decision import choose
 
@@ -87,13 +87,5 @@ class TrustRegionOptimizer(Optimizer):
         return choose(scores, excl, self.mode, gen, 1)[0].cpu().numpy()
 
 
-def run(suite: str, start: int, budget: int, seeds: list[int]) -> None:
-    run_suite(TrustRegionOptimizer(start), suite, budget, seeds, ROOT / "experiments" / f"tr-{start}" / f"{suite}.json")
-
-
-def table(start: int) -> str:
-    return paired_table(ROOT / "experiments" / f"tr-{start}", "TR")
-
-
 if __name__ == "__main__":
-    cli(__doc__, "start", 10, run, table)
+    cli(__doc__, "start", 10, TrustRegionOptimizer, "tr", "TR")
