@@ -6,6 +6,12 @@ the two input layers, whose columns are laid out as ``[x (d_max), active mask (d
 categorical flag (d_max, optional), value features]``, are copied column block by column block
 into the new layout (new columns start at zero, so the new model initially computes what the
 old one did on the old inputs); everything else keeps its fresh initialisation.
+
+A model with more history layers can begin from one with fewer (function-preserving growth): the
+source's history blocks are copied into the first ones, and each extra block starts as the identity
+(its attention output and MLP output projections zero, so the residual stream passes unchanged). The
+deeper encoder first computes exactly what the source did and trains its new capacity from there; the
+history encoder's cost does not grow with the number of candidates.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from icee_bo.model import ICEEModel, N_HIST_FEATURES
 __all__ = ["warm_start"]
 
 INPUT_LAYERS = ("cand_embed.0.weight", "hist_embed.0.weight")
+IDENTITY_OUTPUTS = ("attn.o.weight", "attn.o.bias", "mlp.proj.weight", "mlp.proj.bias")  # zero: a block adds nothing
 
 
 def _feature_map(old: str, new: str) -> list[list[int]]:
@@ -47,8 +54,8 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
 
     Args:
         model: the new model (freshly initialised).
-        source: a trained model with ``width``, ``heads`` and layer counts equal to ``model``'s
-            and ``d_max`` no larger.
+        source: a trained model with ``width``, ``heads``, ``candidate_layers`` and ``mlp_ratio`` equal
+            to ``model``'s, ``history_layers`` and ``d_max`` no larger.
 
     Returns:
         The names of ``model``'s tensors that kept their fresh initialisation.
@@ -57,9 +64,12 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
         ConfigError: the architectures differ beyond the inputs.
     """
     a, b = source.cfg, model.cfg
-    for k in ("width", "heads", "history_layers", "candidate_layers", "mlp_ratio"):
+    for k in ("width", "heads", "candidate_layers", "mlp_ratio"):
         if getattr(a, k) != getattr(b, k):
             raise ConfigError(f"Cannot warm-start: {k} differs ({getattr(a, k)} in the source, {getattr(b, k)} here)")
+    if a.history_layers > b.history_layers:
+        raise ConfigError(f"Cannot warm-start {b.history_layers} history layers from {a.history_layers}: "
+                          "a model can grow, not shrink")
     if a.d_max > b.d_max:
         raise ConfigError(f"Cannot warm-start a d_max={b.d_max} model from a d_max={a.d_max} one")
     old, new = source.state_dict(), model.state_dict()
@@ -84,4 +94,6 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
                 t.copy_(old[name])
             else:
                 fresh.append(name)
+                if name.startswith("hist_blocks.") and name.split(".", 2)[2] in IDENTITY_OUTPUTS:
+                    t.zero_()  # an extra history block (index >= the source's count) starts as the identity
     return fresh

@@ -8,7 +8,7 @@ import torch
 
 from icee_bo import Campaign, Optimizer
 from icee_bo.decision import CandidateScorer, choose
-from icee_bo.errors import InputError
+from icee_bo.errors import ConfigError, InputError
 from icee_bo.attention import mismatch as _mismatch
 from icee_bo.model import ICEEModel, ModelConfig
 from icee_bo.priors import GPPriorConfig, kernel_matrix, sample_gp_tasks
@@ -191,6 +191,26 @@ def test_warm_start_reproduces_the_smaller_model_on_its_inputs():
     a = CandidateScorer(small, x).log_scores(idx, y)
     b = CandidateScorer(big, x).log_scores(idx, y)
     assert torch.allclose(a, b, atol=1e-5)
+
+
+def test_a_deeper_history_encoder_grows_from_a_shallower_one():
+    small = _model(d_max=3, categorical=False, screen=False, value_features="z+rank")
+    deep = ICEEModel(dataclasses.replace(small.cfg, history_layers=small.cfg.history_layers + 2)).eval()
+    fresh = warm_start(deep, small)
+    n = small.cfg.history_layers
+    assert fresh and all(name.startswith((f"hist_blocks.{n}.", f"hist_blocks.{n + 1}.")) for name in fresh)
+    x = torch.rand(1, 90, 3, generator=torch.Generator().manual_seed(1))
+    idx, y = torch.tensor([[4, 8, 15, 16, 23]]), torch.tensor([[0.2, 0.4, -0.3, 1.0, 0.1]])
+    a = CandidateScorer(small, x).log_scores(idx, y)
+    b = CandidateScorer(deep, x).log_scores(idx, y)
+    assert torch.allclose(a, b, atol=1e-5)  # the extra blocks start as the identity
+    # ... and they can learn: their output projections get a gradient
+    d = torch.tensor([3])
+    memory, _ = deep.encode_history(x[:, idx[0]], y, torch.ones_like(y, dtype=torch.bool), d)
+    memory.square().sum().backward()
+    assert deep.hist_blocks[n].mlp.proj.weight.grad.abs().sum() > 0
+    with pytest.raises(ConfigError, match="grow, not shrink"):
+        warm_start(small, deep)
 
 
 def test_first_stage_training_leaves_the_rest_frozen(tmp_path):
