@@ -1,7 +1,7 @@
 """Paired comparison of (model, acquisition) configurations, run by run, on the scoreboard's runs.
 
     python benchmarks/paired_compare.py REF=MODEL:ACQ A=MODEL:ACQ [B=...] [--suites ...] [--full] [--by-function]
-        [--dims D ...]
+        [--dims D ...] [--seeds S ...]
 
 The scoreboard's ratio of mean regrets is dominated by a few runs that end far from the optimum, so
 a 30% difference between two models can be noise. Here each configuration is set against the first
@@ -25,11 +25,11 @@ from icee_bo.benchmarks.runner import model_identity
 from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, paired_runs, suite_records
 
 
-def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool, dims=None) -> dict:
+def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool, dims=None, seeds=None) -> dict:
     """(task, seed) -> (N, scale-free regret curve) of one configuration's finished runs (of tasks whose input
-    dimension is in ``dims``; None: all)."""
+    dimension is in ``dims``, of the ``seeds`` given or the form's)."""
     method = icee_method(acq)
-    recs = [r for r in suite_records(root, entry, quick) if dims is None or r["d"] in dims]
+    recs = [r for r in suite_records(root, entry, quick, seeds) if dims is None or r["d"] in dims]
     pairs = paired_runs(recs, [method], model_identity(model), method)
     return {k: (v[method]["n"], v[method]["scale_free"]) for k, v in pairs.items()}
 
@@ -77,6 +77,8 @@ def main(argv=None) -> int:
     p.add_argument("--root", default="benchmarks/results/scoreboard")
     p.add_argument("--by-function", action="store_true", help="also a per-function table of each suite")
     p.add_argument("--dims", type=int, nargs="+", help="only the tasks of these input dimensions (default: all)")
+    p.add_argument("--seeds", type=int, nargs="+",
+                   help="the runs of these seeds instead of the form's (e.g. fresh seeds in another --root)")
     a = p.parse_args(argv)
     root = Path(a.root)
     parsed = []
@@ -89,7 +91,7 @@ def main(argv=None) -> int:
     entries = [e for e in SCOREBOARD if e.name in a.suites]
     print("| configuration | " + " | ".join(f"{e.name} @ {b}" for e in entries for b in e.report_budgets()) + " | all cells |")
     print("|---|" + "---|" * (sum(len(e.report_budgets()) for e in entries) + 1))
-    runs = {label: {e.name: _runs(root, e, m, q, not a.full, a.dims) for e in entries} for label, m, q in parsed}
+    runs = {label: {e.name: _runs(root, e, m, q, not a.full, a.dims, a.seeds) for e in entries} for label, m, q in parsed}
     for label, _, _ in parsed[1:]:
         cells, every = [], []
         for e in entries:

@@ -96,3 +96,12 @@ def test_model_coverage_by_dimension():
     d8 = next(e for e in sb.SCOREBOARD if e.name == "gp-d8")
     assert not sb._model_covers("models/v2", d16) and sb._model_covers("models/v2", d8)
     assert sb._model_covers(None, d16)
+
+
+def test_suite_records_reads_the_seeds_asked_for(tmp_path):
+    entry = next(e for e in sb.SCOREBOARD if e.name == "hpobench-noisy")
+    (tmp_path / entry.name).mkdir()
+    lines = [json.dumps({"task": "t", "seed": s, "spec": {}, "method": "random", "status": "ok"}) for s in (0, 1, 2, 3, 4)]
+    (tmp_path / entry.name / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    assert sorted(r["seed"] for r in sb.suite_records(tmp_path, entry, quick=False)) == sorted(entry.seeds)
+    assert sorted(r["seed"] for r in sb.suite_records(tmp_path, entry, quick=False, seeds=[3, 4])) == [3, 4]

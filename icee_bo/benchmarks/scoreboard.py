@@ -147,9 +147,10 @@ def run_scoreboard(root: str | Path, model: str | None, acquisition: str | None,
         run_all(specs, methods, seeds, e.budget, folder, jobs=jobs, model=model, progress=progress)
 
 
-def suite_records(root: str | Path, entry: ScoreSuite, quick: bool) -> list[dict]:
-    """The runs in ``root`` of the (task, seed) pairs that ``entry``'s quick or full form holds."""
-    seeds = set(entry.quick_seeds if quick else entry.seeds)
+def suite_records(root: str | Path, entry: ScoreSuite, quick: bool, seeds=None) -> list[dict]:
+    """The runs in ``root`` of the (task, seed) pairs that ``entry``'s quick or full form holds (``seeds``: these
+    seeds instead of the form's, e.g. a fresh check on seeds the scoreboard never used)."""
+    seeds = set(seeds if seeds is not None else entry.quick_seeds if quick else entry.seeds)
     specs = entry.specs(quick) if entry.quick_count else None  # gp suites: the runs' specs are the tasks'
     return [r for r in read_records(Path(root) / entry.name) if r["seed"] in seeds and (specs is None or r["spec"] in specs)]
 
