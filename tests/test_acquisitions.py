@@ -177,6 +177,32 @@ def test_bowl_centre_range_moves_the_bowls_minima_inside_and_keeps_the_default_s
         GPPriorConfig(bowl_centre_range=(1.0, 0.0))
 
 
+def test_bowl_basins_add_local_minima_below_the_single_bowl_and_keep_its_stream():
+    gen = lambda: torch.Generator().manual_seed(5)
+    base = dict(d_min=1, d_max=1, pad_to=1, bowl_prob=1.0, bowl_centre_range=(0.1, 0.9), designs=("uniform",))
+    one = sample_gp_tasks(GPPriorConfig(**base), 64, 200, gen())
+    same = sample_gp_tasks(GPPriorConfig(**base, bowl_basins=(1, 1)), 64, 200, gen())
+    three = sample_gp_tasks(GPPriorConfig(**base, bowl_basins=(3, 3)), 64, 200, gen())
+    assert torch.equal(one.mean, same.mean) and torch.equal(one.f, same.f)
+    assert torch.equal(one.x, three.x)
+    # the first basin is the single bowl, so the lowest of three is nowhere above it, and the GP draw is the same
+    assert (three.mean <= one.mean + 1e-12).all()
+    assert torch.allclose(three.f.double() - three.mean, one.f.double() - one.mean, atol=1e-5)
+
+    def local_minima(tb):  # of the mean along the sorted 1-D grid, per task
+        order = tb.x[..., 0].argsort(1)
+        m = tb.mean.gather(1, order)
+        inner = (m[:, 1:-1] < m[:, :-2]) & (m[:, 1:-1] < m[:, 2:])
+        return inner.sum(1) + (m[:, 0] < m[:, 1]) + (m[:, -1] < m[:, -2])
+
+    assert (local_minima(one) == 1).all()
+    assert float((local_minima(three) >= 2).float().mean()) > 0.5
+    with pytest.raises(Exception, match="bowl_basins"):
+        GPPriorConfig(bowl_basins=(2, 1))
+    with pytest.raises(Exception, match="bowl_basins"):
+        GPPriorConfig(bowl_basins=(0, 2))
+
+
 def test_latent_targets_label_noisy_tasks_by_the_plug_in_incumbent_and_leave_noise_free_ones_alone():
     from icee_bo.data import _dense_labels
     from icee_bo.priors import TaskBatch

@@ -79,6 +79,11 @@ class GPPriorConfig:
             are a bowl plus ripples, which a zero-mean GP draw rarely is. The mean is part of
             the task's stated prior (``TaskBatch.mean``), so its posterior stays exact.
         bowl_amplitude: see ``bowl_prob``.
+        bowl_basins: the number of basins of a task's bowl, uniform in this range (inclusive): the mean is
+            ``A * min_k sum_i w_i (z_i - c_ki)^2``, the lowest of ``k`` quadratics of the same weights with
+            centres drawn as the single bowl's. Every basin bottoms out at 0, so which one holds the optimum is
+            the GP draw's to decide, as in Shekel's or Styblinski-Tang's functions, and a first incumbent in
+            one basin says little about the others. The mean is still known, so the posterior stays exact.
         bowl_centre_range: see ``bowl_prob``. The default ``(-0.5, 1.5)`` puts the centre outside the cube
             along some coordinate in all but ``0.5^d`` of the bowls, so their minimum lies on a face; ``(0, 1)``
             keeps it inside, as where a search space's bounds were set around the optimum.
@@ -118,6 +123,7 @@ class GPPriorConfig:
     d_skew: float = 0.0
     bowl_prob: float = 0.0
     bowl_amplitude: tuple[float, float] = (0.5, 8.0)
+    bowl_basins: tuple[int, int] = (1, 1)
     bowl_centre_range: tuple[float, float] = (-0.5, 1.5)
 
     def __post_init__(self) -> None:
@@ -151,6 +157,8 @@ class GPPriorConfig:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.lengthscale_spread < 1.0:
             raise ConfigError(f"lengthscale_spread must be >= 1, got {self.lengthscale_spread}")
+        if not 1 <= self.bowl_basins[0] <= self.bowl_basins[1]:
+            raise ConfigError(f"bowl_basins must satisfy 1 <= low <= high, got {self.bowl_basins}")
         if not self.bowl_centre_range[0] <= self.bowl_centre_range[1]:
             raise ConfigError(f"bowl_centre_range must satisfy low <= high, got {self.bowl_centre_range}")
 
