@@ -4,7 +4,8 @@ The v10 route's later snapshots and continuations trade early for late decisions
 v16 step 6,428 (``configs/long/v16-basins-tables.toml``) has 1.55x its regret at 10 evaluations on the 3-8-D test
 functions' fresh seeds and 1.83x on the relabelled grids' fresh seeds, but 0.80x and 0.63x at 50 and 100
 (``benchmarks/results/scoreboard/v16-basins-tables.md``). From ``--start`` evaluations on, this default decides by
-``--model``'s PI policy wherever it would have used the v10 route; every other route (2-D, v3's) and every
+``LATE_MODEL``'s PI policy (an environment variable, a checkpoint folder relative to the repository root;
+default ``models/ablation/v16-step6428``) wherever it would have used the v10 route; every other route (2-D, v3's) and every
 earlier decision is the shipped default's.
 
 Runs go to ``benchmarks/results/scoreboard/experiments/late-model-<start>/<suite>.json``; the table compares them
@@ -36,16 +37,14 @@ class LateModelOptimizer(Optimizer):
         self.start = start
         self.late = load_model(LATE_MODEL)
         self.v10 = self.models[[r.model for r in self.routes].index("v10")]
-        self._late_states: dict[int, CandidateScorer] = {}
+        self._late: tuple | None = None  # (the campaign's state, its candidates embedded by the late model)
 
     def log_scores(self, state, index, y):
         if state.model is not self.v10 or len(index) < self.start:
             return super().log_scores(state, index, y)
-        late = self._late_states.get(id(state))
-        if late is None or late.x is not state.x:  # one per campaign: the candidates embedded by the late model
-            late = CandidateScorer(self.late, state.x, state.d, acquisition="pi", threads=state.threads)
-            self._late_states = {id(state): late}
-        return super().log_scores(late, index, y)
+        if self._late is None or self._late[0] is not state:  # one campaign at a time
+            self._late = (state, CandidateScorer(self.late, state.x, state.d, acquisition="pi", threads=state.threads))
+        return super().log_scores(self._late[1], index, y)
 
 
 if __name__ == "__main__":

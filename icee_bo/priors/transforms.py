@@ -66,17 +66,16 @@ def bowl_mean(cfg, xk: torch.Tensor, along: torch.Tensor, outputscale: torch.Ten
     w = torch.where(along, log_uniform(0.1, 1.0, (B, D), gen), 0.0)
     w = w / w.sum(1, keepdim=True).clamp_min(1e-12)
     amp = log_uniform(*cfg.bowl_amplitude, (B,), gen) * outputscale.sqrt()
-    bowl = (w.unsqueeze(1) * (xk.double() - centre).square()).sum(-1)  # (B, N)
     k_lo, k_hi = cfg.bowl_basins
+    used = torch.ones(B, 1, dtype=torch.bool)
     if k_hi > 1:  # draws nothing for single bowls, so their data streams are unchanged
-        # each task's basin count, uniform in [k_lo, k_hi]; basins past the count are masked out, and the
-        # first basin is the single bowl above, so a count of 1 reads as before
+        # each task's basin count, uniform in [k_lo, k_hi]: the first basin is the single bowl's, those past the
+        # count are masked out
         count = torch.randint(k_lo, k_hi + 1, (B,), generator=gen)
-        extra = lo + (hi - lo) * torch.rand(B, k_hi - 1, D, generator=gen, dtype=torch.float64)
-        more = (w.unsqueeze(1).unsqueeze(1) * (xk.double().unsqueeze(1) - extra.unsqueeze(2)).square()).sum(-1)
-        used = torch.arange(1, k_hi).unsqueeze(0) < count.unsqueeze(1)  # (B, k_hi - 1)
-        more = torch.where(used.unsqueeze(2), more, torch.inf)
-        bowl = torch.minimum(bowl, more.amin(1))
+        centre = torch.cat([centre, lo + (hi - lo) * torch.rand(B, k_hi - 1, D, generator=gen, dtype=torch.float64)], 1)
+        used = torch.arange(k_hi).unsqueeze(0) < count.unsqueeze(1)  # (B, k_hi)
+    basins = (w[:, None, None] * (xk.double().unsqueeze(1) - centre.unsqueeze(2)).square()).sum(-1)  # (B, k, N)
+    bowl = torch.where(used.unsqueeze(2), basins, torch.inf).amin(1)  # (B, N): the lowest basin
     return torch.where(has, amp, 0.0).unsqueeze(1) * bowl
 
 
