@@ -234,3 +234,24 @@ def test_first_stage_training_leaves_the_rest_frozen(tmp_path):
     a, b = base.state_dict(), after.state_dict()
     assert all(torch.equal(a[k], b[k]) for k in a if not k.startswith("screen."))
     assert any(not torch.equal(a[k], b[k]) for k in a if k.startswith("screen."))
+
+
+def test_levels_design_puts_every_column_on_few_levels_and_flags_categoricals():
+    cfg = GPPriorConfig(d_min=6, d_max=6, pad_to=8, designs=("levels",), categorical_prob=1.0)
+    tb = sample_gp_tasks(cfg, 8, 256, torch.Generator().manual_seed(3))
+    for b in range(8):
+        for j in range(6):
+            vals = torch.unique(tb.x[b, :, j])
+            assert 2 <= len(vals) <= 8  # a grid of 2-8 levels, repeated across 256 rows
+            assert torch.allclose(vals * (len(vals) - 1), torch.round(vals * (len(vals) - 1)), atol=1e-6)
+        assert bool(tb.x[b, :, 6:].eq(0).all())  # the padding stays zero
+    assert tb.cat is not None and bool(tb.cat[:, :6].all()) and not bool(tb.cat[:, 6:].any())
+    assert bool(tb.exact.all())
+    # with categorical_prob 0 the same design has ordinal levels only
+    plain = sample_gp_tasks(GPPriorConfig(d_min=6, d_max=6, pad_to=8, designs=("levels",)), 8, 256,
+                            torch.Generator().manual_seed(3))
+    assert plain.cat is None
+    # a mixture: some columns categorical, some not
+    mixed = sample_gp_tasks(GPPriorConfig(d_min=6, d_max=6, pad_to=8, designs=("levels",), categorical_prob=0.5),
+                            16, 128, torch.Generator().manual_seed(4))
+    assert mixed.cat is not None and 0 < int(mixed.cat[:, :6].sum()) < 96

@@ -21,7 +21,7 @@ from icee_bo.priors.transforms import bowl_mean, input_warp, log_uniform, output
 
 __all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix", "KERNELS"]
 
-DESIGNS = ("uniform", "sobol", "grid", "table")
+DESIGNS = ("uniform", "sobol", "grid", "table", "levels")
 DEFAULT_DESIGNS = ("uniform", "sobol", "grid")
 
 
@@ -87,7 +87,7 @@ class GPPriorConfig:
         bowl_centre_range: see ``bowl_prob``. The default ``(-0.5, 1.5)`` puts the centre outside the cube
             along some coordinate in all but ``0.5^d`` of the bowls, so their minimum lies on a face; ``(0, 1)``
             keeps it inside, as where a search space's bounds were set around the optimum.
-        categorical_prob: in the ``"table"`` design, each grid dimension is categorical with
+        categorical_prob: in the ``"table"`` and ``"levels"`` designs, each grid dimension is categorical with
             this probability: its levels (codes ``k / (L - 1)``) have no order, and the kernel
             sees only whether two levels match (a mismatch adds ``1 / lengthscale^2`` to the
             squared distance: the overlap kernel inside the RBF/Matérn form). ``TaskBatch.cat``
@@ -97,7 +97,10 @@ class GPPriorConfig:
 
     The ``"table"`` design looks like an HPO table: each dimension is, with probability
     0.6, a grid of 2-8 evenly spaced levels (ordinal, or categorical, see above), else
-    continuous; rows repeat coordinates along every grid dimension.
+    continuous; rows repeat coordinates along every grid dimension. The ``"levels"`` design is a table
+    whose every dimension is such a grid, as in an architecture search space of operation choices
+    (NAS-Bench-201: six columns of five unordered levels); with ``categorical_prob`` near 1 most of its
+    tasks are wholly categorical.
     """
 
     d_min: int = 1
@@ -247,6 +250,11 @@ def _candidates(design: str, n: int, d: int, gen: torch.Generator,
         if categorical_prob > 0:  # draws nothing when off: old data streams are unchanged
             cat = grid & (torch.rand(d, generator=gen) < categorical_prob)
         return torch.where(grid, snapped, u), cat
+    if design == "levels":  # every column a grid of 2-8 levels, each categorical with categorical_prob
+        levels = torch.randint(2, 9, (d,), generator=gen).to(torch.float64)
+        snapped = torch.floor(torch.rand(n, d, generator=gen, dtype=torch.float64) * levels) / (levels - 1)
+        cat = torch.rand(d, generator=gen) < categorical_prob if categorical_prob > 0 else None
+        return snapped, cat
     # grid: a random subset of the smallest lattice with at least n points
     m = max(2, math.ceil(n ** (1.0 / d)))
     cells = torch.randint(0, m, (n, d), generator=gen)
