@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 
-from icee_bo.benchmarks.scoreboard import SCOREBOARD, run_scoreboard, scoreboard_table
+from icee_bo.benchmarks.scoreboard import PEERS, SCOREBOARD, run_scoreboard, scoreboard_table
 from icee_bo.model import ACQUISITIONS, PREDICTIVE_ACQUISITIONS
 
 
@@ -30,11 +30,18 @@ def main(argv=None) -> int:
     p.add_argument("--label", default=None, help="the table's title")
     p.add_argument("--table-only", action="store_true", help="print the table from the runs there are")
     p.add_argument("--summary-json", default=None, help="append the summary as one JSON line to this file")
+    p.add_argument("--seeds", type=int, nargs="+", default=None,
+                   help="these seeds instead of the form's (a fresh check; pair with --root and --no-peers)")
+    p.add_argument("--no-peers", action="store_true", help="ICEE runs only (for a run-by-run comparison "
+                   "with benchmarks/paired_compare.py; the table needs the peers)")
     a = p.parse_args(argv)
     quick = not a.full
     if not a.table_only:
         run_scoreboard(a.root, a.model, a.acquisition, quick=quick, suites=a.suites, jobs=a.jobs,
-                       log=lambda m: print(m, file=sys.stderr, flush=True))
+                       log=lambda m: print(m, file=sys.stderr, flush=True), seeds=a.seeds,
+                       peers=() if a.no_peers else PEERS)
+        if a.no_peers:
+            return 0
     table, summary = scoreboard_table(a.root, a.model, a.acquisition, quick=quick, suites=a.suites, label=a.label)
     print(table)
     if a.summary_json:

@@ -61,3 +61,16 @@ def test_scoreboard_seeds_its_baselines_from_a_compressed_cache(tmp_path):
     (cache / "runs.jsonl.gz").write_bytes(gzip.compress("".join(json.dumps(r) + "\n" for r in recs).encode()))
     sb._seed_baselines(str(cache), tmp_path / "new")
     assert [r["method"] for r in read_records(tmp_path / "new")] == ["gp-ei", "random"]
+
+
+def test_scoreboard_fresh_seeds_run_only_the_model_and_seed_no_baselines(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    run_all(SPECS, ["random"], [0], 3, cache, progress=False)  # a committed baseline of the form's seed
+    tiny = sb.ScoreSuite("tiny", "gp-prior", {"dims": (2,), "n": 64, "count": 2}, 3, (0,), (0,), None, str(cache), d=2)
+    monkeypatch.setattr(sb, "SCOREBOARD", (tiny,))
+    sb.run_scoreboard(tmp_path / "fresh", None, None, suites=["tiny"], peers=(), seeds=[7], log=lambda m: None)
+    recs = read_records(tmp_path / "fresh" / "tiny")
+    assert sorted((r["method"], r["seed"]) for r in recs) == [("icee-greedy", 7)] * 2  # no peers, no cached seed 0
+    sb.run_scoreboard(tmp_path / "form", None, None, suites=["tiny"], peers=("random",), log=lambda m: None)
+    assert sorted((r["method"], r["seed"]) for r in read_records(tmp_path / "form" / "tiny")) == \
+        [("icee-greedy", 0)] * 2 + [("random", 0)] * 2  # the form's seed, its baseline copied from the cache

@@ -130,21 +130,23 @@ def _selected(entries, suites):
 
 
 def run_scoreboard(root: str | Path, model: str | None, acquisition: str | None, quick: bool = True,
-                   suites=None, peers=PEERS, jobs: int = 1, progress: bool = False, log=print) -> None:
-    """Run the missing runs of ``model``/``acquisition`` and of the peers on every (selected) suite."""
+                   suites=None, peers=PEERS, jobs: int = 1, progress: bool = False, log=print, seeds=None) -> None:
+    """Run the missing runs of ``model``/``acquisition`` and of the ``peers`` on every (selected) suite, on the
+    form's seeds or on ``seeds`` (a fresh check on seeds the scoreboard never used)."""
     root = Path(root)
     for e in _selected(SCOREBOARD, suites):
         folder = root / e.name
-        _seed_baselines(e.cache, folder)
-        seeds = list(e.quick_seeds if quick else e.seeds)
+        if seeds is None:  # the committed baselines hold the form's seeds only
+            _seed_baselines(e.cache, folder)
+        seeds_e = list(seeds if seeds is not None else e.quick_seeds if quick else e.seeds)
         specs = e.specs(quick)
         methods = list(peers)
         if _model_covers(model, e):
             methods.append(icee_method(acquisition))
         else:
             log(f"{e.name}: the model's d_max is below the suite's dimension; ICEE not run")
-        log(f"{e.name}: {len(specs)} tasks x {len(seeds)} seeds, methods {methods}")
-        run_all(specs, methods, seeds, e.budget, folder, jobs=jobs, model=model, progress=progress)
+        log(f"{e.name}: {len(specs)} tasks x {len(seeds_e)} seeds, methods {methods}")
+        run_all(specs, methods, seeds_e, e.budget, folder, jobs=jobs, model=model, progress=progress)
 
 
 def suite_records(root: str | Path, entry: ScoreSuite, quick: bool, seeds=None) -> list[dict]:
