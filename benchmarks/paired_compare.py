@@ -1,7 +1,7 @@
 """Paired comparison of (model, acquisition) configurations, run by run, on the scoreboard's runs.
 
     python benchmarks/paired_compare.py REF=MODEL:ACQ A=MODEL:ACQ [B=...] [--suites ...] [--full] [--by-function]
-        [--dims D ...] [--seeds S ...]
+        [--dims D ...] [--seeds S ...] [--distinct]
 
 The scoreboard's ratio of mean regrets is dominated by a few runs that end far from the optimum, so
 a 30% difference between two models can be noise. Here each configuration is set against the first
@@ -46,6 +46,20 @@ def _log_ratios(ref: dict, mine: dict, keys: list, budget: int) -> np.ndarray:
     return np.array(out)
 
 
+def _distinct(ref: dict, mine: dict, keys: list) -> list:
+    """``keys`` less the runs that repeat one already kept: the same table (the task name up to its ``-order``
+    part) and seed with the same two regret curves. A table's relabelled level orders give one and the same run to
+    a configuration that relabelling cannot change (categorical flags compared by match), so counting each order
+    would narrow the interval without new evidence."""
+    seen, out = set(), []
+    for k in keys:
+        sig = (k[0].split("-order")[0], k[1], tuple(ref[k][1]), tuple(mine[k][1]))
+        if sig not in seen:
+            seen.add(sig)
+            out.append(k)
+    return out
+
+
 def _by_function(runs: dict, parsed: list, entry) -> None:
     """Per function (the task name up to its ``-n<N>`` part), each configuration against the first: the
     geometric mean of the regret ratio at each budget, functions ordered by the first comparison's mean."""
@@ -79,6 +93,8 @@ def main(argv=None) -> int:
     p.add_argument("--dims", type=int, nargs="+", help="only the tasks of these input dimensions (default: all)")
     p.add_argument("--seeds", type=int, nargs="+",
                    help="the runs of these seeds instead of the form's (e.g. fresh seeds in another --root)")
+    p.add_argument("--distinct", action="store_true",
+                   help="count once the runs of a table's relabelled orders that are the same run for both")
     a = p.parse_args(argv)
     root = Path(a.root)
     parsed = []
@@ -97,6 +113,8 @@ def main(argv=None) -> int:
         for e in entries:
             ref, mine = runs[ref_label][e.name], runs[label][e.name]
             keys = sorted(set(ref) & set(mine))
+            if a.distinct:
+                keys = _distinct(ref, mine, keys)
             for b in e.report_budgets():
                 if not keys:
                     cells.append("not run")
