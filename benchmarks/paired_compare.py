@@ -9,7 +9,8 @@ a 30% difference between two models can be noise. Here each configuration is set
 ``regret_A / regret_REF`` (each regret floored at half a candidate, as the scoreboard's ratios are),
 with a 95% interval from the standard error of the log ratios, and the runs A wins / loses (ties, e.g.
 both at the optimum, are neither). An interval that excludes 1 is a difference the runs support.
-MODEL ``default`` is the shipped ``Optimizer()``; ACQ ``default`` the model's own acquisition.
+MODEL ``default`` is the shipped ``Optimizer()``, ``sha256:<identity>`` the runs recorded under that identity (e.g. a
+previous default's, whose routes have since changed); ACQ ``default`` the model's own acquisition.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool, di
     dimension is in ``dims``, of the ``seeds`` given or the form's)."""
     method = icee_method(acq)
     recs = [r for r in suite_records(root, entry, quick, seeds) if dims is None or r["d"] in dims]
-    pairs = paired_runs(recs, [method], model_identity(model), method)
+    ident = model[len("sha256:"):] if model and model.startswith("sha256:") else model_identity(model)
+    pairs = paired_runs(recs, [method], ident, method)
     return {k: (v[method]["n"], v[method]["scale_free"]) for k, v in pairs.items()}
 
 

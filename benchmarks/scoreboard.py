@@ -42,7 +42,8 @@ def main(argv=None) -> int:
                        peers=() if a.no_peers else PEERS)
         if a.no_peers:
             return 0
-    table, summary = scoreboard_table(a.root, a.model, a.acquisition, quick=quick, suites=a.suites, label=a.label)
+    table, summary = scoreboard_table(a.root, a.model, a.acquisition, quick=quick, suites=a.suites, label=a.label,
+                                      seeds=a.seeds)
     print(table)
     if a.summary_json:
         with open(a.summary_json, "a") as fh:

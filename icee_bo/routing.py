@@ -10,6 +10,10 @@ The shipped models differ in what they can read and in where they decide well:
   rank-only value features (decisions invariant to every increasing transform of y);
 * ``v10-s27067``: the same training run at step 27,067 (the shipped ``v10`` is its step 18,405), whose EI
   head (a learned log-EI regression, trained on every candidate) went on improving while its PI policy did not;
+* ``v17``: the shipped v10 widened to 16 columns with categorical flags and trained on, on v10's prior plus
+  HPO-like tables and spaces whose every column takes few levels, categorical ones among them
+  (``configs/long/v17-v10-categorical.toml``); like v3 it reads a categorical column by match and mismatch,
+  so relabelling its levels changes no decision;
 * ``v2``: v10's start, the previous model of its route (``Optimizer(model="v2")``).
 
 Chosen on the scoreboard (``benchmarks/results/scoreboard/``, issue 18) together with the held-out
@@ -31,9 +35,13 @@ Continuous 2-D sets (no categorical column, no grid) go to v10-s27067's EI head:
 test functions, but 1.60 / 1.42 / 0.86 on 30 noisy GP functions (``categorical-route.md``, "2-D"). The
 shipped v10's PI policy was worse in 2-D (1.60x and, with noise, 3.79x v3's regret at 10 on GP functions),
 and so is v10-s27067's: it settles by its first incumbent and does not leave.
-Everywhere else v3's EI head stays: with a categorical column of 4 or more levels (on four grids with such a
-column v10 had 2.2x v3's regret at 25), 1-D, 2-D grids and tables, above 8 dimensions and for the cascade
-(the v10 line has no first stage).
+Sets of 3-8 columns with a categorical column of 4 or more levels (on four grids with such a column v10, reading
+the codes, had 2.2x v3's regret at 25) go to v17's PI policy: run by run against v3's EI head it has 0.12 / 0.49
+/ 0.31 / 0.71 of its regret at 10 / 25 / 50 / 100 evaluations on the four-level grids (0.54 / 1.13 / 0.52 / 0.79
+on fresh seeds), 0.72 / 0.12 / 0.55 / 0.52 on relabelled NAS-Bench-201 and 1.49 / 0.40 / 0.54 / 0.58 on
+NAS-Bench-201 itself (``benchmarks/results/scoreboard/v17-categorical.md``).
+Everywhere else v3's EI head stays: 1-D, 2-D grids, tables and categorical sets, above 8 dimensions and for
+the cascade (the v10 line has no first stage).
 
 A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
 """
@@ -94,6 +102,7 @@ class Route:
 ROUTES = (
     Route("v10-s27067", "ei", 2, 2, categorical_levels=0, grid=False),
     Route("v10", "pi", 3, 8, categorical_levels=3, grid=True),
+    Route("v17", "pi", 3, 8, categorical_levels=None, grid=True),
     Route("v3", "ei", 1, 16, categorical_levels=None, grid=True),
 )
 

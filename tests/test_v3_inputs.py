@@ -255,3 +255,21 @@ def test_levels_design_puts_every_column_on_few_levels_and_flags_categoricals():
     mixed = sample_gp_tasks(GPPriorConfig(d_min=6, d_max=6, pad_to=8, designs=("levels",), categorical_prob=0.5),
                             16, 128, torch.Generator().manual_seed(4))
     assert mixed.cat is not None and 0 < int(mixed.cat[:, :6].sum()) < 96
+
+
+def test_the_default_on_a_five_level_categorical_set_decides_by_v17_invariantly_to_relabelling():
+    X, cat = _mixed_set(n=240, seed=2)
+    perm = np.array([3, 0, 4, 1, 2])
+    X2 = X.copy()
+    X2[:, 2] = perm[np.rint(X[:, 2] * 4).astype(int)] / 4.0
+    f = lambda x: float((x[0] - 0.6) ** 2 + (x[1] - 0.2) ** 2) + [0.3, 0.0, 0.5, 0.1, 0.2][int(round(x[2] * 4))]
+    g = lambda x: f(np.array([x[0], x[1], np.argsort(perm)[int(round(x[2] * 4))] / 4.0]))  # the same function, relabelled
+    opt = Optimizer()
+    assert opt.models[opt.route(X, cat)].cfg.categorical and opt.routes[opt.route(X, cat)].model == "v17"
+    a = opt.minimize(f, X, budget=20, seed=0, categorical=[2]).indices
+    b = opt.minimize(g, X2, budget=20, seed=0, categorical=[2]).indices
+    assert np.array_equal(a, b)
+    # read as coordinates (no flag: the v10 route for 3 columns) the relabelling does change the run
+    c = opt.minimize(f, X, budget=20, seed=0).indices
+    d = opt.minimize(g, X2, budget=20, seed=0).indices
+    assert not np.array_equal(c, d)

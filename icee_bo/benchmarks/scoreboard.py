@@ -177,8 +177,9 @@ def floored_ratio(a: float, b: float, n: float) -> float:
 
 
 def scoreboard_table(root: str | Path, model: str | None, acquisition: str | None, quick: bool = True,
-                     suites=None, label: str | None = None) -> tuple[str, dict]:
-    """The markdown table of one model and acquisition, and its summary (geometric means, worst cells)."""
+                     suites=None, label: str | None = None, seeds=None) -> tuple[str, dict]:
+    """The markdown table of one model and acquisition, and its summary (geometric means, worst cells), on the
+    form's seeds or on ``seeds``."""
     root = Path(root)
     icee = icee_method(acquisition)
     mid = model_identity(model)
@@ -188,7 +189,7 @@ def scoreboard_table(root: str | Path, model: str | None, acquisition: str | Non
              "|---|---|---|---|---|---|---|---|---|---|"]
     ratios = {p: [] for p in PEERS}
     for e in _selected(SCOREBOARD, suites):
-        pairs = paired_runs(suite_records(root, e, quick), [icee, *PEERS], mid, icee)
+        pairs = paired_runs(suite_records(root, e, quick, seeds), [icee, *PEERS], mid, icee)
         if not pairs:
             lines.append(f"| {e.name} | 0 | - | not run | | | | | | |")
             continue
