@@ -12,6 +12,7 @@ from icee_bo.baselines.oracle import OracleGP
 from icee_bo.benchmarks import build_tasks, make_task
 from icee_bo.config import TrainConfig
 from icee_bo.data import make_batch
+from icee_bo.labels import improvement_targets
 from icee_bo.model import ICEEModel, ModelConfig, history_features
 from icee_bo.priors import (GPPriorConfig, exact_expected_improvement, exact_probability_of_improvement,
                             posterior_predictive, sample_gp_tasks)
@@ -229,3 +230,32 @@ def test_latent_targets_label_noisy_tasks_by_the_plug_in_incumbent_and_leave_noi
     z = (mu_h.min() - mu_q) / (var_q - 0.4**2).sqrt()
     assert torch.allclose(latent[0][1].double(), 0.5 * torch.erfc(-z[0] / math.sqrt(2)), atol=1e-6)
     assert not torch.allclose(latent[0][1], observed[0][1], atol=1e-3)
+
+
+def test_quantized_tasks_tie_on_plateaus_keep_the_order_and_take_sampled_labels():
+    gen = lambda: torch.Generator().manual_seed(6)
+    base = dict(d_min=2, d_max=2, pad_to=2, noise_prob=0.0)
+    plain = sample_gp_tasks(GPPriorConfig(**base), 32, 150, gen())
+    q = sample_gp_tasks(GPPriorConfig(**base, quantize_prob=1.0, quantize_levels=(4, 12)), 32, 150, gen())
+    assert torch.equal(plain.x, q.x)  # the quantisation draws come after every other draw
+    for b in range(32):
+        levels = torch.unique(q.y[b])
+        assert 2 <= len(levels) <= 13 and len(torch.unique(plain.y[b])) == 150  # a GP draw never ties; these do
+        order = plain.y[b].argsort()
+        assert bool((q.y[b][order].diff() >= 0).all())  # rounding down keeps the order where it does not tie
+        assert bool((q.y[b] <= plain.y[b] + 1e-6).all())
+    assert not bool(q.exact.any()) and not bool(q.pi_exact.any()) and bool(plain.exact.all())
+    # the labels: a tie with the incumbent is no improvement
+    cfg = TrainConfig(prior=GPPriorConfig(**{**base, "pad_to": 8}, quantize_prob=1.0, quantize_levels=(4, 4)),
+                      model=ModelConfig(ei_head=True), batch_size=4, queries=32, n_range=(150, 150), t_max=20,
+                      targets="exact")
+    batch = make_batch(cfg, 0)
+    assert not bool(batch.exact.any())  # sampled labels: 0 or 1, not a posterior probability
+    assert bool(make_batch(dataclasses.replace(cfg, prior=dataclasses.replace(cfg.prior, quantize_prob=0.0)), 0).exact.all())
+    assert set(batch.target.unique().tolist()) <= {0.0, 1.0} and 0 < float(batch.target.mean()) < 1
+    assert improvement_targets(torch.tensor([[0.5, 0.25, 0.75]]).double(), torch.tensor([0.5]).double()).tolist() \
+        == [[0.0, 1.0, 0.0]]  # a tie with the incumbent is no improvement
+    with pytest.raises(Exception, match="quantize_levels"):
+        GPPriorConfig(quantize_levels=(1, 4))
+    with pytest.raises(Exception, match="quantize_prob"):
+        GPPriorConfig(quantize_prob=1.5)

@@ -17,7 +17,7 @@ import torch
 
 from icee_bo.errors import ConfigError
 from icee_bo.priors.kernels import KERNELS, kernel_matrix, robust_cholesky
-from icee_bo.priors.transforms import bowl_mean, input_warp, log_uniform, output_warp
+from icee_bo.priors.transforms import bowl_mean, input_warp, log_uniform, output_warp, quantize
 
 __all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix", "KERNELS"]
 
@@ -84,6 +84,11 @@ class GPPriorConfig:
             centres drawn as the single bowl's. Every basin bottoms out at 0, so which one holds the optimum is
             the GP draw's to decide, as in Shekel's or Styblinski-Tang's functions, and a first incumbent in
             one basin says little about the others. The mean is still known, so the posterior stays exact.
+        quantize_prob: probability that a task's values (noise-free and observed) are rounded down to ``K``
+            equal steps of its observed range, ``K`` log-uniform in ``quantize_levels`` (inclusive): plateaus of
+            tied values, as a cross-validated score makes (:func:`icee_bo.priors.transforms.quantize`); these
+            tasks' labels are sampled, with ties not counted as improvements.
+        quantize_levels: see ``quantize_prob``.
         bowl_centre_range: see ``bowl_prob``. The default ``(-0.5, 1.5)`` puts the centre outside the cube
             along some coordinate in all but ``0.5^d`` of the bowls, so their minimum lies on a face; ``(0, 1)``
             keeps it inside, as where a search space's bounds were set around the optimum.
@@ -128,6 +133,8 @@ class GPPriorConfig:
     bowl_amplitude: tuple[float, float] = (0.5, 8.0)
     bowl_basins: tuple[int, int] = (1, 1)
     bowl_centre_range: tuple[float, float] = (-0.5, 1.5)
+    quantize_prob: float = 0.0
+    quantize_levels: tuple[int, int] = (8, 64)
 
     def __post_init__(self) -> None:
         if not 1 <= self.d_min <= self.d_max <= self.pad_to:
@@ -155,11 +162,13 @@ class GPPriorConfig:
         if not (math.isfinite(self.d_skew) and self.d_skew >= 0):
             raise ConfigError(f"d_skew must be a finite number >= 0, got {self.d_skew}")
         for name in ("irrelevant_prob", "input_warp_prob", "heavy_noise_prob", "sum_kernel_prob", "categorical_prob",
-                     "bowl_prob"):
+                     "bowl_prob", "quantize_prob"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ConfigError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if self.lengthscale_spread < 1.0:
             raise ConfigError(f"lengthscale_spread must be >= 1, got {self.lengthscale_spread}")
+        if not 2 <= self.quantize_levels[0] <= self.quantize_levels[1]:
+            raise ConfigError(f"quantize_levels must satisfy 2 <= low <= high, got {self.quantize_levels}")
         if not 1 <= self.bowl_basins[0] <= self.bowl_basins[1]:
             raise ConfigError(f"bowl_basins must satisfy 1 <= low <= high, got {self.bowl_basins}")
         if not self.bowl_centre_range[0] <= self.bowl_centre_range[1]:
@@ -295,12 +304,17 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     y, noise_std = _observe(cfg, f, outputscale, exact, gen)
     y_gp = y
     f, y, warped = output_warp(cfg, f, y, gen)
+    f, y, quantized = quantize(cfg, f, y, gen)
     any_warp = bool(warped.any())
+    pi_exact = exact.clone() if any_warp else None
+    if bool(quantized.any()):  # tied values: no closed-form posterior, so sampled labels for these tasks
+        pi_exact = (exact if pi_exact is None else pi_exact) & ~quantized
+        exact = exact & ~quantized
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
         outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
         latent=None if latent is None else latent.float(), cat=cat_or_none, mean=mean,
-        y_unwarped=y_gp.float() if any_warp else None, pi_exact=exact.clone() if any_warp else None,
+        y_unwarped=y_gp.float() if any_warp else None, pi_exact=pi_exact,
     )
 
 

@@ -11,7 +11,7 @@ import math
 
 import torch
 
-__all__ = ["log_uniform", "monotone_warp", "tail_warp", "input_warp", "bowl_mean", "output_warp"]
+__all__ = ["log_uniform", "monotone_warp", "tail_warp", "input_warp", "bowl_mean", "output_warp", "quantize"]
 
 
 def log_uniform(lo: float, hi: float, shape, gen: torch.Generator) -> torch.Tensor:
@@ -123,3 +123,23 @@ def tail_warp(f: torch.Tensor, y: torch.Tensor, lam: torch.Tensor):
         return (torch.expm1(lam * (v.double() - mu) / sd) / lam).to(v.dtype)
 
     return w(f), w(y)
+
+
+def quantize(cfg, f: torch.Tensor, y: torch.Tensor, gen: torch.Generator):
+    """``f`` and ``y`` rounded down to ``K`` equal steps of each row's observed range on some tasks
+    (``quantize_prob``; ``K`` log-uniform in ``quantize_levels``), and which ``(B,)``.
+
+    Scores such as a cross-validated accuracy take few distinct values, so an HPO table holds plateaus: runs
+    of configurations with exactly the same score. A GP draw never ties; on these tasks many candidates tie,
+    and improving means reaching a lower step, not matching the incumbent's. Rounding down is
+    non-decreasing, so the order is kept where it does not tie; the posterior given the rounded values is not
+    Gaussian, so these tasks' labels are sampled (the caller marks them not exact)."""
+    B = f.shape[0]
+    if cfg.quantize_prob <= 0:  # draws nothing: quantisation-free data streams are unchanged
+        return f, y, torch.zeros(B, dtype=torch.bool)
+    rows = torch.rand(B, generator=gen) < cfg.quantize_prob
+    k = torch.floor(log_uniform(float(cfg.quantize_levels[0]), float(cfg.quantize_levels[1]) + 1.0, (B, 1), gen))
+    lo, hi = y.amin(1, keepdim=True), y.amax(1, keepdim=True)
+    step = ((hi - lo) / k).clamp_min(1e-12)
+    snap = lambda v: lo + torch.floor((v - lo) / step).clamp(0, None) * step
+    return (*_on_rows(rows, (snap(f).to(f.dtype), snap(y).to(y.dtype)), (f, y)), rows)
