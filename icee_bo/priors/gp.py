@@ -16,13 +16,12 @@ from dataclasses import dataclass
 import torch
 
 from icee_bo.errors import ConfigError
+from icee_bo.priors.designs import DEFAULT_DESIGNS, DESIGNS, candidates
 from icee_bo.priors.kernels import KERNELS, kernel_matrix, robust_cholesky
 from icee_bo.priors.transforms import bowl_mean, input_warp, log_uniform, output_warp, quantize
 
 __all__ = ["GPPriorConfig", "GPPrior", "TaskBatch", "sample_gp_tasks", "robust_cholesky", "kernel_matrix", "KERNELS"]
 
-DESIGNS = ("uniform", "sobol", "grid", "table", "levels")
-DEFAULT_DESIGNS = ("uniform", "sobol", "grid")
 
 
 @dataclass(frozen=True)
@@ -242,34 +241,6 @@ class TaskBatch:
         return TaskBatch(**{f.name: cat(f.name) for f in dataclasses.fields(TaskBatch)})
 
 
-def _candidates(design: str, n: int, d: int, gen: torch.Generator,
-                categorical_prob: float = 0.0) -> tuple[torch.Tensor, torch.Tensor | None]:
-    """``(n, d)`` candidates of one task and its ``(d,)`` categorical flags (None: none)."""
-    if design == "uniform":
-        return torch.rand(n, d, generator=gen, dtype=torch.float64), None
-    if design == "sobol":
-        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=gen))
-        return torch.quasirandom.SobolEngine(d, scramble=True, seed=seed).draw(n).to(torch.float64), None
-    if design == "table":  # columns with few levels, mixed with continuous ones
-        u = torch.rand(n, d, generator=gen, dtype=torch.float64)
-        grid = torch.rand(d, generator=gen) < 0.6
-        levels = torch.randint(2, 9, (d,), generator=gen).to(torch.float64)
-        snapped = torch.floor(u * levels) / (levels - 1)
-        cat = None
-        if categorical_prob > 0:  # draws nothing when off: old data streams are unchanged
-            cat = grid & (torch.rand(d, generator=gen) < categorical_prob)
-        return torch.where(grid, snapped, u), cat
-    if design == "levels":  # every column a grid of 2-8 levels, each categorical with categorical_prob
-        levels = torch.randint(2, 9, (d,), generator=gen).to(torch.float64)
-        snapped = torch.floor(torch.rand(n, d, generator=gen, dtype=torch.float64) * levels) / (levels - 1)
-        cat = torch.rand(d, generator=gen) < categorical_prob if categorical_prob > 0 else None
-        return snapped, cat
-    # grid: a random subset of the smallest lattice with at least n points
-    m = max(2, math.ceil(n ** (1.0 / d)))
-    cells = torch.randint(0, m, (n, d), generator=gen)
-    return cells.to(torch.float64) / (m - 1), None
-
-
 def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Generator) -> TaskBatch:
     """Draw ``batch_size`` functions from the GP prior, each on its own ``n`` candidates.
 
@@ -332,7 +303,7 @@ def _draw_designs(cfg: GPPriorConfig, B: int, n: int, gen: torch.Generator):
     x = torch.zeros(B, n, D, dtype=torch.float64)
     cat = torch.zeros(B, D, dtype=torch.bool)
     for b in range(B):
-        xb, cb = _candidates(cfg.designs[int(design[b])], n, int(d[b]), gen, cfg.categorical_prob)
+        xb, cb = candidates(cfg.designs[int(design[b])], n, int(d[b]), gen, cfg.categorical_prob)
         x[b, :, : int(d[b])] = xb
         if cb is not None:
             cat[b, : int(d[b])] = cb
