@@ -277,10 +277,8 @@ def sample_gp_tasks(cfg: GPPriorConfig, batch_size: int, n: int, gen: torch.Gene
     f, y, warped = output_warp(cfg, f, y, gen)
     f, y, quantized = quantize(cfg, f, y, gen)
     any_warp = bool(warped.any())
-    pi_exact = exact.clone() if any_warp else None
-    if bool(quantized.any()):  # tied values: no closed-form posterior, so sampled labels for these tasks
-        pi_exact = (exact if pi_exact is None else pi_exact) & ~quantized
-        exact = exact & ~quantized
+    exact = exact & ~quantized  # tied values: no closed-form posterior, so sampled labels for these tasks
+    pi_exact = exact.clone() if any_warp or bool(quantized.any()) else None
     return TaskBatch(
         x=x.float(), f=f.float(), y=y.float(), d=d, lengthscale=lengthscale,
         outputscale=outputscale, noise_std=noise_std, kernel=kernel, exact=exact & ~warped,
