@@ -1,9 +1,9 @@
-"""Carry the shipped default's committed runs across a new route that cannot change them.
+"""Carry the shipped default's committed runs across a new (or re-modelled) route that cannot change them.
 
     python benchmarks/carry_default_runs.py --old-identity HASH --added MODEL [--root R ...] [--check K]
 
-A route inserted into ``icee_bo.routing.ROUTES`` takes the candidate sets it serves that no earlier route
-serves; every other set is decided by the same route, model, acquisition and code as before, so its runs
+A route inserted into ``icee_bo.routing.ROUTES`` (or an existing route given another model) takes the candidate
+sets it serves that no earlier route serves; every other set is decided by the same route, model, acquisition and code as before, so its runs
 are the same runs. For every scoreboard suite under each ``--root``, this re-keys the runs of the previous
 default (``--old-identity``, the ``model`` field of its records) to the current default's identity, on the
 tasks whose sets the current default does not send to ``--added`` (the route each task takes is read from
@@ -50,7 +50,7 @@ def route_of(opt: Optimizer, spec: dict) -> str:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--old-identity", required=True, help="the previous default's identity (its runs' model field)")
-    p.add_argument("--added", required=True, help="the model of the inserted route")
+    p.add_argument("--added", required=True, help="the model of the inserted (or re-modelled) route")
     p.add_argument("--root", nargs="+", default=["benchmarks/results/scoreboard"])
     p.add_argument("--check", type=int, default=0, help="re-run this many carried runs first and compare")
     p.add_argument("--added-runs", default=None, help="METHOD:IDENTITY of the added route's model run on its own")

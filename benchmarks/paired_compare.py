@@ -1,7 +1,7 @@
 """Paired comparison of (model, acquisition) configurations, run by run, on the scoreboard's runs.
 
     python benchmarks/paired_compare.py REF=MODEL:ACQ A=MODEL:ACQ [B=...] [--suites ...] [--full] [--by-function]
-        [--dims D ...] [--seeds S ...] [--distinct]
+        [--dims D ...] [--seeds S ...] [--distinct] [--means]
 
 The scoreboard's ratio of mean regrets is dominated by a few runs that end far from the optimum, so
 a 30% difference between two models can be noise. Here each configuration is set against the first
@@ -85,6 +85,33 @@ def _by_function(runs: dict, parsed: list, entry) -> None:
         print(row)
 
 
+def _means(runs: dict, parsed: list, entries: list, distinct: bool) -> None:
+    """Per suite, the mean over the runs every configuration has of the percentage of candidates better than the
+    best found, and the worst run's, at each budget: the scoreboard's kind of number (a mean, which a few runs far
+    from the optimum dominate), on the runs the paired table compares."""
+    print("\nMean % of the candidates better than the best found (worst run's %), over the runs all share\n")
+    print("| suite | runs | " + " | ".join(label for label, _, _ in parsed) + " |")
+    print("|---|---|" + "---|" * len(parsed))
+    for e in entries:
+        sets = [runs[label][e.name] for label, _, _ in parsed]
+        keys = sorted(set.intersection(*map(set, sets)))
+        if distinct:  # one run per table and seed where every configuration gives the same runs across its orders
+            seen, kept = set(), []
+            for k in keys:
+                sig = (k[0].split("-order")[0], k[1], *(tuple(r[k][1]) for r in sets))
+                if sig not in seen:
+                    seen.add(sig)
+                    kept.append(k)
+            keys = kept
+        if not keys:
+            continue
+        cells = []
+        for r in sets:
+            at = [[100 * r[k][1][min(b, len(r[k][1])) - 1] for k in keys] for b in e.report_budgets()]
+            cells.append(" / ".join(f"{np.mean(v):.2f}" for v in at) + " (" + " / ".join(f"{max(v):.1f}" for v in at) + ")")
+        print(f"| {e.name} | {len(keys)} | " + " | ".join(cells) + " |")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("configs", nargs="+", help="LABEL=MODEL:ACQUISITION; the first is the reference")
@@ -97,6 +124,7 @@ def main(argv=None) -> int:
                    help="the runs of these seeds instead of the form's (e.g. fresh seeds in another --root)")
     p.add_argument("--distinct", action="store_true",
                    help="count once the runs of a table's relabelled orders that are the same run for both")
+    p.add_argument("--means", action="store_true", help="also each configuration's mean regret on the shared runs")
     a = p.parse_args(argv)
     root = Path(a.root)
     parsed = []
@@ -129,6 +157,8 @@ def main(argv=None) -> int:
                              f"{int((lr < 0).sum())}-{int((lr > 0).sum())}")
         total = f"{math.exp(float(np.mean(every))):.2f}" if every else "-"
         print(f"| {label} | " + " | ".join(cells) + f" | {total} |")
+    if a.means:
+        _means(runs, parsed, entries, a.distinct)
     if a.by_function:
         for e in entries:
             _by_function(runs, parsed, e)

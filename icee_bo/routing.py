@@ -14,6 +14,10 @@ The shipped models differ in what they can read and in where they decide well:
   HPO-like tables and spaces whose every column takes few levels, categorical ones among them
   (``configs/long/v17-v10-categorical.toml``); like v3 it reads a categorical column by match and mismatch,
   so relabelling its levels changes no decision;
+* ``v18``: v17 (step 2,000) trained on for 2,669 steps more (about 55 minutes of one core) on v17's prior with
+  30% of the tasks' values rounded down to 4-64 equal steps of their range and labelled by strict improvement
+  (``configs/long/v18-plateaus.toml``): plateaus of tied values, which cross-validated scores have and GP draws
+  never do;
 * ``v2``: v10's start, the previous model of its route (``Optimizer(model="v2")``).
 
 Chosen on the scoreboard (``benchmarks/results/scoreboard/``, issue 18) together with the held-out
@@ -36,10 +40,13 @@ test functions, but 1.60 / 1.42 / 0.86 on 30 noisy GP functions (``categorical-r
 shipped v10's PI policy was worse in 2-D (1.60x and, with noise, 3.79x v3's regret at 10 on GP functions),
 and so is v10-s27067's: it settles by its first incumbent and does not leave.
 Sets of 3-8 columns with a categorical column of 4 or more levels (on four grids with such a column v10, reading
-the codes, had 2.2x v3's regret at 25) go to v17's PI policy: run by run against v3's EI head it has 0.12 / 0.49
-/ 0.31 / 0.71 of its regret at 10 / 25 / 50 / 100 evaluations on the four-level grids (0.54 / 1.13 / 0.52 / 0.79
-on fresh seeds), 0.72 / 0.12 / 0.55 / 0.52 on relabelled NAS-Bench-201 and 1.49 / 0.40 / 0.54 / 0.58 on
-NAS-Bench-201 itself (``benchmarks/results/scoreboard/v17-categorical.md``).
+the codes, had 2.2x v3's regret at 25) go to v18's PI policy. Its start, v17 (which took the route in stop 33
+from v3's EI head, with 0.12 / 0.49 / 0.31 / 0.71 of its regret at 10 / 25 / 50 / 100 evaluations run by run on
+the four-level grids), could walk a plateau of tied scores for a whole campaign (one fresh run ended with 521 of
+1,728 configurations better; v18: none). On fresh seeds (36 distinct runs) v18 leaves 3.90 / 1.68 / 0.66 /
+0.09 % of the four-level grids' configurations better than its best on average where v17 left 4.48 / 3.38 / 1.51
+/ 0.99, and on the nominal grids 2.94 / 0.94 / 0.39 / 0.18 against 5.47 / 1.45 / 0.82 / 0.15; it costs on
+NAS-Bench-201 (run by run 1.4-2.8x v17's regret at 25), where both stay far below GP-EI and TPE (``benchmarks/results/scoreboard/v18-plateaus.md``).
 Everywhere else v3's EI head stays: 1-D, 2-D grids, tables and categorical sets, above 8 dimensions and for
 the cascade (the v10 line has no first stage).
 
@@ -102,7 +109,7 @@ class Route:
 ROUTES = (
     Route("v10-s27067", "ei", 2, 2, categorical_levels=0, grid=False),
     Route("v10", "pi", 3, 8, categorical_levels=3, grid=True),
-    Route("v17", "pi", 3, 8, categorical_levels=None, grid=True),
+    Route("v18", "pi", 3, 8, categorical_levels=None, grid=True),
     Route("v3", "ei", 1, 16, categorical_levels=None, grid=True),
 )
 

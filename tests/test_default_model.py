@@ -24,10 +24,10 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     opt = Optimizer()
     rng = np.random.default_rng(0)
     X = rng.random((64, 3))
-    late, v10, v17, v3 = opt.models
-    assert [(r.model, r.acquisition) for r in opt.routes] == [("v10-s27067", "ei"), ("v10", "pi"), ("v17", "pi"),
+    late, v10, v18, v3 = opt.models
+    assert [(r.model, r.acquisition) for r in opt.routes] == [("v10-s27067", "ei"), ("v10", "pi"), ("v18", "pi"),
                                                               ("v3", "ei")]
-    assert v10.cfg.d_max == 8 and late.cfg.d_max == 8 and v17.cfg.categorical and not v10.cfg.categorical
+    assert v10.cfg.d_max == 8 and late.cfg.d_max == 8 and v18.cfg.categorical and not v10.cfg.categorical
     assert opt.prepare(X).model is v10 and opt.prepare(X).acquisition == "pi"  # continuous, 3-8-D
     assert opt.prepare(X[:, :2]).model is late and opt.prepare(X[:, :2]).acquisition == "ei"  # continuous 2-D
     assert opt.prepare(X[:, :1]).model is v3 and opt.prepare(X[:, :1]).acquisition == "ei"  # 1-D
@@ -35,15 +35,15 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     codes = X.copy()
     codes[:, 1] = rng.integers(0, 3, 64) / 2  # a categorical column of 3 levels: v10 reads its codes
     assert opt.prepare(codes, np.array([False, True, False])).model is v10
-    codes[:5, 1] = [0.0, 0.25, 0.5, 0.75, 1.0]  # 5 levels, two of them in one row each: v17 compares them as labels
-    assert opt.prepare(codes, np.array([False, True, False])).model is v17
+    codes[:5, 1] = [0.0, 0.25, 0.5, 0.75, 1.0]  # 5 levels, two of them in one row each: v18 compares them as labels
+    assert opt.prepare(codes, np.array([False, True, False])).model is v18
     assert opt.prepare(codes, np.array([False, True, False])).acquisition == "pi"
     assert opt.prepare(codes[:, :2], np.array([False, True])).model is v3  # ... and v3 in 2-D
     grid = X.copy()
     grid[:, 1] = rng.integers(0, 5, 64) / 4  # an ordinal column with 5 repeated levels: a grid or table
     assert opt.prepare(grid).model is v10  # a numeric table of 3-8 columns
     assert opt.prepare(grid[:, :2]).model is v3  # a 2-D grid
-    assert opt.prepare(grid, np.array([False, True, False])).model is v17  # a table with a 5-level categorical column
+    assert opt.prepare(grid, np.array([False, True, False])).model is v18  # a table with a 5-level categorical column
     assert opt.prepare(np.column_stack([grid] * 3), np.array([False, True, False] * 3)).model is v3  # ... of 9 columns
     assert opt.prepare(np.column_stack([grid, rng.integers(0, 2, 64)]), np.array([False] * 3 + [True])).model is v10
     assert opt.prepare(rng.random((64, 12))).model is v3  # d > 8
@@ -54,6 +54,18 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     assert Optimizer(model="v2").model.cfg.d_max == 8  # a shipped model by name, from any folder
 
 
+
+
+def test_the_default_leaves_a_plateau_of_tied_scores():
+    """svc-kernel-wine (4-level kernel column, cross-validated scores with long ties), seed 3 as the benchmark runs
+    it: the stop-33 route (v17) walked a ridge of configurations tied at its incumbent's score and ended 100
+    evaluations with 521 of the 1,728 configurations better than its best (issue 18)."""
+    task = make_task({"kind": "hpo", "benchmark": "sklearn-grids", "dataset": "svc-kernel-wine", "noisy": False})
+    init = initial_indices(task.design_key or task.name, len(task.X), 3, 1)
+    res = Optimizer().minimize(lambda i: float(task.values[i]), task.X, budget=100, seed=3, initial_indices=init,
+                               by_index=True, categorical=list(task.categorical))
+    better = int((task.values < task.values[res.indices].min()).sum())
+    assert better <= 17  # at most 1% of the table
 
 
 

@@ -257,7 +257,7 @@ def test_levels_design_puts_every_column_on_few_levels_and_flags_categoricals():
     assert mixed.cat is not None and 0 < int(mixed.cat[:, :6].sum()) < 96
 
 
-def test_the_default_on_a_five_level_categorical_set_decides_by_v17_invariantly_to_relabelling():
+def test_the_default_on_a_five_level_categorical_set_decides_by_v18_invariantly_to_relabelling():
     X, cat = _mixed_set(n=240, seed=2)
     perm = np.array([3, 0, 4, 1, 2])
     X2 = X.copy()
@@ -265,7 +265,7 @@ def test_the_default_on_a_five_level_categorical_set_decides_by_v17_invariantly_
     f = lambda x: float((x[0] - 0.6) ** 2 + (x[1] - 0.2) ** 2) + [0.3, 0.0, 0.5, 0.1, 0.2][int(round(x[2] * 4))]
     g = lambda x: f(np.array([x[0], x[1], np.argsort(perm)[int(round(x[2] * 4))] / 4.0]))  # the same function, relabelled
     opt = Optimizer()
-    assert opt.models[opt.route(X, cat)].cfg.categorical and opt.routes[opt.route(X, cat)].model == "v17"
+    assert opt.models[opt.route(X, cat)].cfg.categorical and opt.routes[opt.route(X, cat)].model == "v18"
     a = opt.minimize(f, X, budget=20, seed=0, categorical=[2]).indices
     b = opt.minimize(g, X2, budget=20, seed=0, categorical=[2]).indices
     assert np.array_equal(a, b)
