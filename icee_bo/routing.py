@@ -46,7 +46,7 @@ the four-level grids), could walk a plateau of tied scores for a whole campaign 
 1,728 configurations better; v18: none). On fresh seeds (36 distinct runs) v18 leaves 3.90 / 1.68 / 0.66 /
 0.09 % of the four-level grids' configurations better than its best on average where v17 left 4.48 / 3.38 / 1.51
 / 0.99, and on the nominal grids 2.94 / 0.94 / 0.39 / 0.18 against 5.47 / 1.45 / 0.82 / 0.15; it costs on
-NAS-Bench-201 (run by run 1.4-2.8x v17's regret at 25), where both stay far below GP-EI and TPE
+NAS-Bench-201 (run by run 1.4-3.6x v17's regret at 25), where both stay far below GP-EI and TPE
 (``benchmarks/results/scoreboard/v18-plateaus.md``).
 Everywhere else v3's EI head stays: 1-D, 2-D grids, tables and categorical sets, above 8 dimensions and for
 the cascade (the v10 line has no first stage).
