@@ -48,14 +48,14 @@ def _log_ratios(ref: dict, mine: dict, keys: list, budget: int) -> np.ndarray:
     return np.array(out)
 
 
-def _distinct(ref: dict, mine: dict, keys: list) -> list:
+def _distinct(keys: list, *configs: dict) -> list:
     """``keys`` less the runs that repeat one already kept: the same table (the task name up to its ``-order``
-    part) and seed with the same two regret curves. A table's relabelled level orders give one and the same run to
+    part) and seed with the same regret curve for each of the ``configs``. A table's relabelled level orders give one and the same run to
     a configuration that relabelling cannot change (categorical flags compared by match), so counting each order
     would narrow the interval without new evidence."""
     seen, out = set(), []
     for k in keys:
-        sig = (k[0].split("-order")[0], k[1], tuple(ref[k][1]), tuple(mine[k][1]))
+        sig = (k[0].split("-order")[0], k[1], *(tuple(c[k][1]) for c in configs))
         if sig not in seen:
             seen.add(sig)
             out.append(k)
@@ -96,13 +96,7 @@ def _means(runs: dict, parsed: list, entries: list, distinct: bool) -> None:
         sets = [runs[label][e.name] for label, _, _ in parsed]
         keys = sorted(set.intersection(*map(set, sets)))
         if distinct:  # one run per table and seed where every configuration gives the same runs across its orders
-            seen, kept = set(), []
-            for k in keys:
-                sig = (k[0].split("-order")[0], k[1], *(tuple(r[k][1]) for r in sets))
-                if sig not in seen:
-                    seen.add(sig)
-                    kept.append(k)
-            keys = kept
+            keys = _distinct(keys, *sets)
         if not keys:
             continue
         cells = []
@@ -144,7 +138,7 @@ def main(argv=None) -> int:
             ref, mine = runs[ref_label][e.name], runs[label][e.name]
             keys = sorted(set(ref) & set(mine))
             if a.distinct:
-                keys = _distinct(ref, mine, keys)
+                keys = _distinct(keys, ref, mine)
             for b in e.report_budgets():
                 if not keys:
                     cells.append("not run")
