@@ -29,7 +29,7 @@ import numpy as np
 from icee_bo.benchmarks import make_task
 from icee_bo.benchmarks.report import face_distance
 from icee_bo.benchmarks.runner import model_identity
-from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, suite_records
+from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, parse_config, suite_records
 from icee_bo.candidates import to_unit_cube
 
 PHASES = ((1, 10), (10, 25), (25, 50), (50, 100))
@@ -49,15 +49,13 @@ def main(argv=None) -> int:
     p.add_argument("--suite", default="hpobench")
     p.add_argument("--full", action="store_true", help="every seed (default: the quick form)")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
-    p.add_argument("--configs", nargs="*", default=[], help="LABEL=MODEL:ACQUISITION, ICEE checkpoints to add")
+    p.add_argument("--configs", nargs="*", default=[], type=parse_config, help="LABEL=MODEL:ACQUISITION, ICEE checkpoints to add")
     p.add_argument("--measure", choices=("incumbent", "face", "quality"), default="incumbent")
     p.add_argument("--min-d", type=int, default=1, help="only tasks of at least this many columns")
     a = p.parse_args(argv)
     entry = next(e for e in SCOREBOARD if e.name == a.suite)
     configs = {"default": ("icee-greedy", model_identity(None))}
-    for c in a.configs:
-        label, rest = c.split("=", 1)
-        model, acq = rest.rsplit(":", 1)
+    for label, model, acq in a.configs:
         configs[label] = (icee_method(acq), model_identity(model))
     methods = list(configs) + ["gp-ei", "tpe"]
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks.runner import model_identity
-from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, paired_runs, suite_records
+from icee_bo.benchmarks.scoreboard import SCOREBOARD, icee_method, paired_runs, parse_config, suite_records
 
 
 def _runs(root: Path, entry, model: str | None, acq: str | None, quick: bool, dims=None, seeds=None) -> dict:
@@ -108,7 +108,7 @@ def _means(runs: dict, parsed: list, entries: list, distinct: bool) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("configs", nargs="+", help="LABEL=MODEL:ACQUISITION; the first is the reference")
+    p.add_argument("configs", nargs="+", type=parse_config, help="LABEL=MODEL:ACQUISITION; the first is the reference")
     p.add_argument("--suites", nargs="+", default=["synthetic", "gp-d2", "gp-d4", "gp-d8"])
     p.add_argument("--full", action="store_true")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
@@ -121,12 +121,8 @@ def main(argv=None) -> int:
     p.add_argument("--means", action="store_true", help="also each configuration's mean regret on the shared runs")
     a = p.parse_args(argv)
     root = Path(a.root)
-    parsed = []
-    for c in a.configs:
-        label, rest = c.split("=", 1)
-        model, acq = rest.rsplit(":", 1)
-        parsed.append((label, None if model == "default" else model, None if acq == "default" else acq))
-    ref_label = parsed[0][0]
+    parsed = a.configs  # ConfigSpec(label, model, acquisition) each
+    ref_label = parsed[0].label
     print(f"Geometric mean of regret / {ref_label}'s regret over paired runs [95% interval], wins-losses against {ref_label}\n")
     entries = [e for e in SCOREBOARD if e.name in a.suites]
     print("| configuration | " + " | ".join(f"{e.name} @ {b}" for e in entries for b in e.report_budgets()) + " | all cells |")

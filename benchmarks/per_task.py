@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks.runner import model_identity
-from icee_bo.benchmarks.scoreboard import PEERS, SCOREBOARD, icee_method, paired_runs, suite_records
+from icee_bo.benchmarks.scoreboard import PEERS, SCOREBOARD, icee_method, paired_runs, parse_config, suite_records
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("configs", nargs="+", help="LABEL=MODEL:ACQUISITION")
+    p.add_argument("configs", nargs="+", type=parse_config, help="LABEL=MODEL:ACQUISITION")
     p.add_argument("--suite", required=True, choices=[e.name for e in SCOREBOARD])
     p.add_argument("--full", action="store_true", help="every seed (default: the quick form)")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
@@ -30,11 +30,9 @@ def main(argv=None) -> int:
     recs = suite_records(Path(a.root), entry, not a.full)
     budgets = entry.report_budgets()
     columns, runs = [], []
-    for c in a.configs:
-        label, rest = c.split("=", 1)
-        model, acq = rest.rsplit(":", 1)
-        method = icee_method(None if acq == "default" else acq)
-        pairs = paired_runs(recs, [method, *PEERS], model_identity(None if model == "default" else model), method)
+    for label, model, acq in a.configs:
+        method = icee_method(acq)
+        pairs = paired_runs(recs, [method, *PEERS], model_identity(model), method)
         columns.append(label)
         runs.append({k: v[method] for k, v in pairs.items()})
     peers = paired_runs(recs, list(PEERS), None, "")

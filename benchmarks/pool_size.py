@@ -19,22 +19,19 @@ import numpy as np
 from icee_bo import Optimizer
 from icee_bo.benchmarks.hpo_tables import BENCHMARKS, dataset_names
 from icee_bo.benchmarks.runner import regret_curves
+from icee_bo.benchmarks.scoreboard import parse_config
 from icee_bo.benchmarks.suites import make_task
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("configs", nargs="+", help="LABEL=MODEL:ACQUISITION (MODEL: a shipped name or a checkpoint folder)")
+    p.add_argument("configs", nargs="+", type=parse_config, help="LABEL=MODEL:ACQUISITION (MODEL: a shipped name or a checkpoint folder)")
     p.add_argument("--benchmark", default="fcnet", choices=sorted(BENCHMARKS))
     p.add_argument("--sizes", type=int, nargs="+", default=[256, 1024, 8192])
     p.add_argument("--seeds", type=int, nargs="+", default=[0, 1])
     p.add_argument("--budgets", type=int, nargs="+", default=[10, 25])
     a = p.parse_args(argv)
-    configs = {}
-    for c in a.configs:
-        label, _, spec = c.partition("=")
-        model, _, acq = spec.rpartition(":")
-        configs[label] = dict(model=model, acquisition=acq)
+    configs = {label: dict(model=model, acquisition=acq) for label, model, acq in a.configs}
     print(f"{a.benchmark}: mean fraction of the subset better than the best found at {' / '.join(map(str, a.budgets))}"
           f" evaluations, over {len(dataset_names(a.benchmark))} tables x {len(a.seeds)} seeds\n")
     print("| K | " + " | ".join(configs) + " |")

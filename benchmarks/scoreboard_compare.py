@@ -15,21 +15,18 @@ import sys
 
 import numpy as np
 
-from icee_bo.benchmarks.scoreboard import scoreboard_table
+from icee_bo.benchmarks.scoreboard import parse_config, scoreboard_table
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("configs", nargs="+", help="LABEL=MODEL:ACQUISITION (MODEL 'default' for Optimizer())")
+    p.add_argument("configs", nargs="+", type=parse_config, help="LABEL=MODEL:ACQUISITION (MODEL 'default' for Optimizer())")
     p.add_argument("--full", action="store_true")
     p.add_argument("--root", default="benchmarks/results/scoreboard")
     a = p.parse_args(argv)
     cells = {}
-    for c in a.configs:
-        label, rest = c.split("=", 1)
-        model, acq = rest.rsplit(":", 1)
-        _, summary = scoreboard_table(a.root, None if model == "default" else model, None if acq == "default" else acq,
-                                      quick=not a.full)
+    for label, model, acq in a.configs:
+        _, summary = scoreboard_table(a.root, model, acq, quick=not a.full)
         cells[label] = {peer: {(s, b): r for s, b, r in v["ratios"]} for peer, v in summary.items()}
     common = set.intersection(*(set(v["gp-ei"]) for v in cells.values()))
     print(f"{len(common)} common suite-budget cells: {sorted({s for s, _ in common})}\n")

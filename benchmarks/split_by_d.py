@@ -12,23 +12,18 @@ from pathlib import Path
 import numpy as np
 
 from icee_bo.benchmarks.runner import model_identity
-from icee_bo.benchmarks.scoreboard import SCOREBOARD, floored_ratio, icee_method, paired_runs, suite_records
+from icee_bo.benchmarks.scoreboard import SCOREBOARD, floored_ratio, icee_method, paired_runs, parse_config, suite_records
 
 ROOT = Path(__file__).resolve().parent / "results" / "scoreboard"
 
 
-def main() -> None:
+def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--suite", default="synthetic", help="a scoreboard suite; its full form's runs")
     p.add_argument("--budgets", type=int, nargs="+", default=[10, 25, 50])
-    p.add_argument("configs", nargs="+", help="label=MODEL:ACQUISITION (MODEL 'default': Optimizer(); ACQUISITION 'default': the model's)")
-    a = p.parse_args()
-    wanted = {}
-    for c in a.configs:
-        label, spec = c.split("=", 1)
-        model, acq = spec.rsplit(":", 1)
-        model = None if model == "default" else model
-        wanted[label] = (icee_method(None if acq == "default" else acq), model_identity(model))
+    p.add_argument("configs", nargs="+", type=parse_config, help="label=MODEL:ACQUISITION (MODEL 'default': Optimizer(); ACQUISITION 'default': the model's)")
+    a = p.parse_args(argv)
+    wanted = {label: (icee_method(acq), model_identity(model)) for label, model, acq in a.configs}
     entry = next(e for e in SCOREBOARD if e.name == a.suite)
     recs = suite_records(ROOT, entry, quick=False)
     runs: dict = {}

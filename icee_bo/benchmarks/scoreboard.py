@@ -18,6 +18,7 @@ import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -26,7 +27,7 @@ from icee_bo.benchmarks.suites import build_tasks
 from icee_bo.errors import InputError
 
 __all__ = ["SCOREBOARD", "ScoreSuite", "run_scoreboard", "scoreboard_table", "floored_ratio", "PEERS", "suite_records",
-           "paired_runs"]
+           "paired_runs", "ConfigSpec", "parse_config"]
 
 PEERS = ("gp-ei", "tpe", "random")
 
@@ -93,6 +94,31 @@ SCOREBOARD = (
                 "nominal": {"hgb-breast-cancer": ["max_leaf_nodes"], "extratrees-make-classification": ["max_features"],
                             "sgd-digits": ["l1_ratio"]}, "level_orders": (1, 2, 3, 4, 5)}, 100, (0,), (0,), None, d=5),
 )
+
+
+class ConfigSpec(NamedTuple):
+    """One ICEE configuration named on a benchmark script's command line (:func:`parse_config`)."""
+
+    label: str
+    model: str | None  # a shipped name or a checkpoint folder; None: the shipped default's routes
+    acquisition: str | None  # None: the model's default
+
+
+def parse_config(text: str) -> ConfigSpec:
+    """``LABEL=MODEL:ACQUISITION`` as :class:`ConfigSpec`; ``default`` for the model or the acquisition
+    means None (``Optimizer()``'s routes, the model's own acquisition). The benchmark scripts'
+    argparse ``type``.
+
+    >>> parse_config("v19=models/v19-wide:pi")
+    ConfigSpec(label='v19', model='models/v19-wide', acquisition='pi')
+    >>> parse_config("ref=default:default")
+    ConfigSpec(label='ref', model=None, acquisition=None)
+    """
+    label, eq, rest = text.partition("=")
+    model, colon, acq = rest.rpartition(":")
+    if not (eq and colon and label and model and acq):
+        raise InputError(f"a configuration is LABEL=MODEL:ACQUISITION (e.g. v19=models/v19-wide:pi), got {text!r}")
+    return ConfigSpec(label, None if model == "default" else model, None if acq == "default" else acq)
 
 
 def icee_method(acquisition: str | None) -> str:
