@@ -283,7 +283,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--n", type=int, default=1024, help="gp-prior/synthetic: number of candidates")
     b.add_argument("--tasks", type=int, default=50, help="gp-prior: functions per dimension")
     b.add_argument("--variant", default="in", help="gp-prior: one of @VARIANTS@")
-    b.add_argument("--functions", nargs="+", default=None, help="synthetic: function names (default all)")
+    b.add_argument("--functions", nargs="+", default=None, help="synthetic, synthetic-wide: function names (default all)")
     b.add_argument("--standard-dims-only", action="store_true", help="synthetic: only each function's standard dimension")
     b.add_argument("--design", default="random", help="synthetic: random or sobol candidates")
     b.add_argument("--datasets", nargs="+", default=None, help="hpobench/fcnet/nasbench201/sklearn-grids: dataset names (default all)")

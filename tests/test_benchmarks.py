@@ -194,3 +194,20 @@ def test_a_nominal_column_is_an_ordered_one_declared_categorical():
     assert np.array_equal(np.delete(t2.X, j, 1), np.delete(base.X, j, 1)) and np.array_equal(t2.values, base.mean)
     with pytest.raises(Exception, match="no column 'nope'"):
         make_task({**spec[0], "nominal": ["nope"]})
+
+
+def test_synthetic_wide_suite_runs_free_dimension_functions_above_eight_columns():
+    from icee_bo.benchmarks import build_tasks, make_task
+    from icee_bo.benchmarks.names import SYNTHETIC_WIDE
+
+    specs = build_tasks("synthetic-wide")
+    assert len(specs) == sum(len(v) for v in SYNTHETIC_WIDE.values())
+    t = make_task(build_tasks("synthetic-wide", functions=["Rastrigin"], n=64)[1])
+    assert t.X.shape == (64, 16) and t.name == "Rastrigin16-n64-random-s0"
+    import torch
+    from botorch.test_functions import Rastrigin
+
+    assert np.allclose(t.values, Rastrigin(dim=16).evaluate_true(torch.as_tensor(t.X)).numpy())
+    assert min(min(v) for v in SYNTHETIC_WIDE.values()) > 8
+    with pytest.raises(ValueError, match="Unknown synthetic-wide function"):
+        build_tasks("synthetic-wide", functions=["Branin"])  # a 2-D function is the synthetic suite's

@@ -71,6 +71,9 @@ SCOREBOARD = (
     ScoreSuite("gp-d16", "gp-prior", {"dims": (16,), "count": 10}, 50, (0,), (0,), 5, d=16),
     ScoreSuite("gp-d2-noisy", "gp-prior", {"dims": (2,), "count": 30, "variant": "noisy"}, 50, (0,), (0,), 12),
     ScoreSuite("synthetic", "synthetic", {}, 50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, f"{_V3}/synthetic-all-dims"),
+    # the test functions of a free dimension at 10-16 columns (17 tasks): the numeric sets above 8 columns that are
+    # not GP draws (every other such suite is FCNet's 9-column tables)
+    ScoreSuite("synthetic-wide", "synthetic-wide", {}, 50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=16),
     ScoreSuite("hpobench", "hpobench", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/hpobench"),
     ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet", d=9),
     ScoreSuite("nasbench201", "nasbench201", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/nasbench201"),

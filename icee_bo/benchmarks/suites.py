@@ -5,7 +5,7 @@ Suites:
 * ``gp-prior``: functions drawn from the package's GP prior at a fixed d and N, in
   distribution (``variant="in"``) or shifted (``short-ls``, ``long-ls``, ``noisy``).
 * ``synthetic``: BoTorch's test functions evaluated on random (or Sobol) candidates
-  inside their bounds.
+  inside their bounds, at 2-8 dimensions; ``synthetic-wide``: those of a free dimension at 10-16.
 * ``hpobench`` / ``fcnet`` / ``nasbench201``: exhaustive HPO and NAS tables; ``--noisy``
   variants draw one seed per evaluation.
 * ``sklearn-grids``: ten scikit-learn hyperparameter grids (507-1,728 configurations, 3-5 columns)
@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 import torch
 
-from icee_bo.benchmarks.names import GP_VARIANTS, SUITES, SYNTHETIC
+from icee_bo.benchmarks.names import GP_VARIANTS, SUITES, SYNTHETIC, SYNTHETIC_WIDE
 from icee_bo.priors import GPPriorConfig, sample_gp_tasks
 from icee_bo.errors import InputError
 
@@ -95,8 +95,8 @@ def _gp_task(d: int, n: int, k: int, variant: str) -> Task:
 def _synthetic_task(name: str, dim: int | None, n: int, design: str, k: int) -> Task:
     from botorch import test_functions as tf
 
-    if name not in SYNTHETIC:
-        raise InputError(f"Unknown synthetic function {name!r}; valid names are {sorted(SYNTHETIC)}")
+    if name not in SYNTHETIC and name not in SYNTHETIC_WIDE:
+        raise InputError(f"Unknown synthetic function {name!r}; valid names are {sorted({*SYNTHETIC, *SYNTHETIC_WIDE})}")
     fn = getattr(tf, name)(dim=dim) if dim is not None else getattr(tf, name)()
     lo, hi = fn.bounds[0].double().numpy(), fn.bounds[1].double().numpy()
     rng = np.random.default_rng(1_000_003 * k + 17 * n + (dim or fn.dim))
@@ -168,8 +168,8 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
     Args:
         suite: one of :data:`SUITES`.
         dims, n, count, variant: ``gp-prior``: dimensions, candidates, functions per d, variant.
-        functions, design, n: ``synthetic``: function names (default all), candidate design.
-            Each function runs at the dimensions listed in :data:`SYNTHETIC`.
+        functions, design, n: ``synthetic`` and ``synthetic-wide``: function names (default all), candidate
+            design. Each function runs at the dimensions listed in :data:`SYNTHETIC` (``SYNTHETIC_WIDE``).
         standard_dims_only: ``synthetic``: only each function's standard (first-listed) dimension.
         datasets, noisy: ``hpobench``/``fcnet``/``nasbench201``/``sklearn-grids``: dataset names (default all),
             noisy variant (one table seed, or one cross-validation fold, per evaluation).
@@ -197,14 +197,15 @@ def build_tasks(suite: str, dims=(2,), n: int = 1024, count: int = 50, variant: 
             if not 1 <= d <= 16:
                 raise InputError(f"gp-prior dimensions must be in [1, 16], got {d}")
         return [{"kind": "gp", "d": int(d), "n": int(n), "k": k, "variant": variant} for d in dims for k in range(count)]
-    if suite == "synthetic":
-        names = list(functions) if functions else list(SYNTHETIC)
-        bad = [f for f in names if f not in SYNTHETIC]
+    if suite in ("synthetic", "synthetic-wide"):
+        table = SYNTHETIC if suite == "synthetic" else SYNTHETIC_WIDE
+        names = list(functions) if functions else list(table)
+        bad = [f for f in names if f not in table]
         if bad:
-            raise InputError(f"Unknown synthetic function(s) {bad}; valid names are {sorted(SYNTHETIC)}")
+            raise InputError(f"Unknown {suite} function(s) {bad}; valid names are {sorted(table)}")
         out = []
         for name in names:
-            for dim in SYNTHETIC[name][:1] if standard_dims_only else SYNTHETIC[name]:
+            for dim in table[name][:1] if standard_dims_only else table[name]:
                 out.append({"kind": "synthetic", "name": name, "dim": dim, "n": int(n), "design": design, "k": 0})
         return out
     from icee_bo.benchmarks.hpo_tables import dataset_names
