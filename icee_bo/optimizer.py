@@ -77,7 +77,7 @@ class Optimizer(MinimizeMixin):
         >>> from icee_bo import Optimizer
         >>> opt = Optimizer(mode="greedy")
         >>> opt.d_max, [r.model for r in opt.routes]
-        (16, ['v10-s27067', 'v10', 'v18', 'v3'])
+        (16, ['v10-s27067', 'v10', 'v18', 'v19', 'v3'])
     """
 
     def __init__(self, model: ICEEModel | str | None = None, mode: str = "greedy", acquisition: str | None = None,

@@ -18,6 +18,8 @@ The shipped models differ in what they can read and in where they decide well:
   30% of the tasks' values rounded down to 4-64 equal steps of their range and labelled by strict improvement
   (``configs/long/v18-plateaus.toml``): plateaus of tied values, which cross-validated scores have and GP draws
   never do;
+* ``v19``: v18 trained on (from its step 8,000) for 6,000 steps (about 2.4 hours of one core) on v18's prior with d
+  drawn uniformly from 5-16 and noise on 30% of the tasks (``configs/long/v19-wide.toml``);
 * ``v2``: v10's start, the previous model of its route (``Optimizer(model="v2")``).
 
 Chosen on the scoreboard (``benchmarks/results/scoreboard/``, issue 18) together with the held-out
@@ -48,8 +50,14 @@ the four-level grids), could walk a plateau of tied scores for a whole campaign 
 / 0.99, and on the nominal grids 2.94 / 0.94 / 0.39 / 0.18 against 5.47 / 1.45 / 0.82 / 0.15; it costs on
 NAS-Bench-201 (run by run 1.4-3.6x v17's regret at 25), where both stay far below GP-EI and TPE
 (``benchmarks/results/scoreboard/v18-plateaus.md``).
-Everywhere else v3's EI head stays: 1-D, 2-D grids, tables and categorical sets, above 8 dimensions and for
-the cascade (the v10 line has no first stage).
+Continuous sets of 9-16 columns (no categorical column, no grid) go to v19's PI policy: run by run it has 0.24 /
+0.18 / 0.16 of v3's regret at 10 / 25 / 50 evaluations on BoTorch's test functions of 10-16 dimensions (the
+``synthetic-wide`` suite, 85 runs; v3's EI head left 18% / 6.6% / 2.9% of the candidates better than its best on
+average, v19 6.6% / 1.6% / 0.3%), and about parity on 16-D GP functions (0.75 / 0.94 / 0.97 on 50 fresh runs; 3.00 /
+0.83 / 0.45 on the scoreboard's 10) (``benchmarks/results/scoreboard/v19-route.md``). On FCNet's 9-column tables
+it had 2-6x v3's regret, so grids and tables above 8 columns stay with v3.
+Everywhere else v3's EI head stays: 1-D, 2-D grids, tables and categorical sets, grids, tables and categorical sets
+above 8 dimensions, and the cascade (the v10 line has no first stage).
 
 A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
 """
@@ -111,6 +119,7 @@ ROUTES = (
     Route("v10-s27067", "ei", 2, 2, categorical_levels=0, grid=False),
     Route("v10", "pi", 3, 8, categorical_levels=3, grid=True),
     Route("v18", "pi", 3, 8, categorical_levels=None, grid=True),
+    Route("v19", "pi", 9, 16, categorical_levels=0, grid=False),
     Route("v3", "ei", 1, 16, categorical_levels=None, grid=True),
 )
 

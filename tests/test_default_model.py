@@ -24,9 +24,9 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     opt = Optimizer()
     rng = np.random.default_rng(0)
     X = rng.random((64, 3))
-    late, v10, v18, v3 = opt.models
+    late, v10, v18, v19, v3 = opt.models
     assert [(r.model, r.acquisition) for r in opt.routes] == [("v10-s27067", "ei"), ("v10", "pi"), ("v18", "pi"),
-                                                              ("v3", "ei")]
+                                                              ("v19", "pi"), ("v3", "ei")]
     assert v10.cfg.d_max == 8 and late.cfg.d_max == 8 and v18.cfg.categorical and not v10.cfg.categorical
     assert opt.prepare(X).model is v10 and opt.prepare(X).acquisition == "pi"  # continuous, 3-8-D
     assert opt.prepare(X[:, :2]).model is late and opt.prepare(X[:, :2]).acquisition == "ei"  # continuous 2-D
@@ -46,7 +46,11 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     assert opt.prepare(grid, np.array([False, True, False])).model is v18  # a table with a 5-level categorical column
     assert opt.prepare(np.column_stack([grid] * 3), np.array([False, True, False] * 3)).model is v3  # ... of 9 columns
     assert opt.prepare(np.column_stack([grid, rng.integers(0, 2, 64)]), np.array([False] * 3 + [True])).model is v10
-    assert opt.prepare(rng.random((64, 12))).model is v3  # d > 8
+    wide = rng.random((64, 12))
+    assert opt.prepare(wide).model is v19 and opt.prepare(wide).acquisition == "pi"  # continuous, 9-16-D
+    assert opt.prepare(rng.random((64, 9))).model is v19 and opt.prepare(rng.random((64, 16))).model is v19
+    assert opt.prepare(np.column_stack([wide, grid[:, 1]])).model is v3  # a 13-column table
+    assert opt.prepare(np.column_stack([wide, rng.integers(0, 2, 64)]), np.array([False] * 12 + [True])).model is v3
     assert opt.prepare(rng.random((16, 3))).model is v10  # few rows, all distinct: still continuous
     assert Optimizer(shortlist="auto").prepare(X).model.cfg.screen  # the cascade needs a first stage
     with pytest.raises(AttributeError, match="routes"):
@@ -84,6 +88,26 @@ def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
             r = RandomSearch().minimize(f, task.X, budget=budget, seed=s, initial_indices=init, by_index=True)
             rand.append(regret_curves(task.values, r.indices)[0][-1])
     assert np.mean(icee) < 0.5 * np.mean(rand), (np.mean(icee), np.mean(rand))
+
+
+def test_the_wide_route_beats_v3_and_random_search_on_12_d_test_functions():
+    """Continuous 9-16-D sets go to v19's PI policy: on the 12-D forms of the synthetic-wide suite's functions it
+    must leave fewer candidates better than its best than v3's EI head (their previous route) and than random search
+    (mean over functions and seeds at 25 evaluations, 512 candidates)."""
+    names = ["Ackley", "Levy", "Rosenbrock", "StyblinskiTang", "Griewank", "Rastrigin", "Powell", "DixonPrice"]
+    better = {"default": [], "v3": [], "random": []}
+    for spec in build_tasks("synthetic-wide", functions=names, n=512):
+        if spec["dim"] != 12:
+            continue
+        task = make_task(spec)
+        f = lambda i: float(task.values[i])
+        for seed in (0, 1):
+            init = initial_indices(task.name, len(task.X), seed)
+            for label, opt in (("default", Optimizer()), ("v3", Optimizer(model="v3")), ("random", RandomSearch())):
+                res = opt.minimize(f, task.X, budget=25, seed=seed, initial_indices=init, by_index=True)
+                better[label].append(regret_curves(task.values, res.indices)[1][-1])
+    mean = {k: float(np.mean(v)) for k, v in better.items()}
+    assert mean["default"] < 0.7 * mean["v3"] and mean["default"] < 0.5 * mean["random"], mean
 
 
 def test_the_v10_route_reads_categorical_codes_as_coordinates():
