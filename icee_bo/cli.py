@@ -285,7 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--variant", default="in", help="gp-prior: one of @VARIANTS@")
     b.add_argument("--functions", nargs="+", default=None, help="synthetic, synthetic-wide: function names (default all)")
     b.add_argument("--standard-dims-only", action="store_true", help="synthetic: only each function's standard dimension")
-    b.add_argument("--design", default="random", help="synthetic: random or sobol candidates")
+    b.add_argument("--design", default="random", help="synthetic: random, sobol or grid (a full lattice of n = L^d) candidates")
     b.add_argument("--datasets", nargs="+", default=None, help="hpobench/fcnet/nasbench201/sklearn-grids: dataset names (default all)")
     b.add_argument("--noisy", action="store_true", help="hpobench/fcnet/nasbench201/sklearn-grids: one table seed (grids: one fold) per evaluation")
     b.add_argument("--retry-failed", action="store_true", help="rerun runs recorded as failed")

@@ -36,11 +36,14 @@ categorical column's levels relabelled at random (0.30 / 0.55 / 0.68 / 0.31 agai
 better early and worse from 50 evaluations on (``benchmarks/results/scoreboard/categorical-route.md``).
 A relabelling of the levels changes v10's decisions (v3's are invariant to it): ``Optimizer(model="v3")``
 keeps that invariance.
-Continuous 2-D sets (no categorical column, no grid) go to v10-s27067's EI head: run by run it has 0.88 /
+Numeric 2-D sets (no categorical column), continuous or grids, go to v10-s27067's EI head: run by run it has 0.88 /
 0.76 / 0.96 of v3's regret at 10 / 25 / 50 evaluations on 100 GP functions and 0.76 / 0.90 / 0.96 on the 2-D
 test functions, but 1.60 / 1.42 / 0.86 on 30 noisy GP functions (``categorical-route.md``, "2-D"). The
 shipped v10's PI policy was worse in 2-D (1.60x and, with noise, 3.79x v3's regret at 10 on GP functions),
-and so is v10-s27067's: it settles by its first incumbent and does not leave.
+and so is v10-s27067's: it settles by its first incumbent and does not leave. Since stop 36 it also decides numeric
+2-D grids: on the 2-D test functions' 16 x 16 lattices (``grid-d2``, 60 runs) it has 0.55 / 0.83 / 0.92 of v3's
+regret run by run at 10 / 25 / 50 evaluations (27-15, 13-5, 6-1), and 0.40 / 0.66 / 0.87 on 32 x 32 lattices
+(``benchmarks/results/scoreboard/grid-2d-route.md``).
 Sets of 3-8 columns with a categorical column of 4 or more levels (on four grids with such a column v10, reading
 the codes, had 2.2x v3's regret at 25) go to v18's PI policy. Its start, v17 (which took the route in stop 33
 from v3's EI head, with 0.12 / 0.49 / 0.31 / 0.71 of its regret at 10 / 25 / 50 / 100 evaluations run by run on
@@ -56,7 +59,7 @@ Continuous sets of 9-16 columns (no categorical column, no grid) go to v19's PI 
 average, v19 6.6% / 1.6% / 0.3%), and about parity on 16-D GP functions (0.75 / 0.94 / 0.97 on 50 fresh runs; 3.00 /
 0.83 / 0.45 on the scoreboard's 10) (``benchmarks/results/scoreboard/v19-route.md``). On FCNet's 9-column tables
 it had 2-6x v3's regret, so grids and tables above 8 columns stay with v3.
-Everywhere else v3's EI head stays: 1-D, 2-D grids, tables and categorical sets, grids, tables and categorical sets
+Everywhere else v3's EI head stays: 1-D, 2-D sets with a categorical column, grids, tables and categorical sets
 above 8 dimensions, and the cascade (the v10 line has no first stage).
 
 A route is the first entry of :data:`ROUTES` that serves the candidate set; the last serves all.
@@ -116,7 +119,7 @@ class Route:
 
 
 ROUTES = (
-    Route("v10-s27067", "ei", 2, 2, categorical_levels=0, grid=False),
+    Route("v10-s27067", "ei", 2, 2, categorical_levels=0, grid=True),
     Route("v10", "pi", 3, 8, categorical_levels=3, grid=True),
     Route("v18", "pi", 3, 8, categorical_levels=None, grid=True),
     Route("v19", "pi", 9, 16, categorical_levels=0, grid=False),

@@ -211,3 +211,16 @@ def test_synthetic_wide_suite_runs_free_dimension_functions_above_eight_columns(
     assert min(min(v) for v in SYNTHETIC_WIDE.values()) > 8
     with pytest.raises(ValueError, match="Unknown synthetic-wide function"):
         build_tasks("synthetic-wide", functions=["Branin"])  # a 2-D function is the synthetic suite's
+
+
+def test_synthetic_grid_design_is_a_full_lattice_spanning_the_bounds():
+    from icee_bo.benchmarks import build_tasks, make_task
+    from icee_bo.routing import kind_of
+
+    t = make_task(build_tasks("synthetic", functions=["Branin"], design="grid", n=256)[0])
+    assert t.X.shape == (256, 2) and t.name == "Branin-n256-grid-s0"
+    for j, (lo, hi) in enumerate([(-5.0, 10.0), (0.0, 15.0)]):  # Branin's bounds
+        assert np.allclose(np.unique(t.X[:, j]), np.linspace(lo, hi, 16))
+    assert len(np.unique(t.X, axis=0)) == 256 and kind_of((t.X - t.X.min(0)) / np.ptp(t.X, 0)).grid
+    with pytest.raises(ValueError, match="n = L\\^d"):
+        make_task(build_tasks("synthetic", functions=["Branin"], design="grid", n=250)[0])

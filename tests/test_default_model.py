@@ -42,7 +42,7 @@ def test_the_default_routes_by_width_grids_and_categorical_columns():
     grid = X.copy()
     grid[:, 1] = rng.integers(0, 5, 64) / 4  # an ordinal column with 5 repeated levels: a grid or table
     assert opt.prepare(grid).model is v10  # a numeric table of 3-8 columns
-    assert opt.prepare(grid[:, :2]).model is v3  # a 2-D grid
+    assert opt.prepare(grid[:, :2]).model is late and opt.prepare(grid[:, :2]).acquisition == "ei"  # a 2-D grid
     assert opt.prepare(grid, np.array([False, True, False])).model is v18  # a table with a 5-level categorical column
     assert opt.prepare(np.column_stack([grid] * 3), np.array([False, True, False] * 3)).model is v3  # ... of 9 columns
     assert opt.prepare(np.column_stack([grid, rng.integers(0, 2, 64)]), np.array([False] * 3 + [True])).model is v10
@@ -108,6 +108,27 @@ def test_the_wide_route_beats_v3_and_random_search_on_12_d_test_functions():
                 better[label].append(regret_curves(task.values, res.indices)[1][-1])
     mean = {k: float(np.mean(v)) for k, v in better.items()}
     assert mean["default"] < 0.7 * mean["v3"] and mean["default"] < 0.5 * mean["random"], mean
+
+
+def test_the_2d_route_beats_v3_on_lattices_of_the_2d_test_functions():
+    """Numeric 2-D grids go to v10-s27067's EI head with the continuous 2-D sets: on the grid-d2 suite's 16 x 16
+    lattices it must leave fewer candidates better than its best than v3's EI head (their previous route), mean over
+    the 12 functions and 3 seeds at 10 and at 25 evaluations."""
+    from icee_bo.benchmarks.scoreboard import SCOREBOARD
+
+    entry = next(e for e in SCOREBOARD if e.name == "grid-d2")
+    better = {"default": [], "v3": []}
+    for spec in entry.specs(quick=False):
+        task = make_task(spec)
+        for seed in (0, 1, 2):
+            init = initial_indices(task.name, len(task.X), seed)
+            for label, opt in (("default", Optimizer()), ("v3", Optimizer(model="v3"))):
+                res = opt.minimize(lambda i: float(task.values[i]), task.X, budget=25, seed=seed, initial_indices=init,
+                                   by_index=True)
+                frac = regret_curves(task.values, res.indices)[1]
+                better[label].append([frac[9], frac[24]])
+    mean = {k: np.mean(v, axis=0) for k, v in better.items()}
+    assert (mean["default"] < mean["v3"]).all(), mean
 
 
 def test_the_v10_route_reads_categorical_codes_as_coordinates():

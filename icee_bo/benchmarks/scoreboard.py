@@ -62,6 +62,8 @@ _V3 = "benchmarks/results/v3"
 _GRIDS = ["extratrees-make-classification", "hgb-breast-cancer", "knn-diabetes", "krr-friedman1", "sgd-digits",
           "svc-breast-cancer"]
 _GRIDS_CAT4 = ["knn-metric-wine", "sgd-penalty-wine", "svc-kernel-wine", "tree-criterion-diabetes"]
+_GRID_D2 = ["Branin", "SixHumpCamel", "Ackley", "Levy", "Rosenbrock", "Michalewicz", "DropWave", "EggHolder", "HolderTable",
+            "StyblinskiTang", "Beale", "Griewank"]
 SCOREBOARD = (
     # the gp-prior and synthetic suites are cheap, so their quick form is their full form: one seed of
     # the synthetic suite read 2-3x off its five (benchmarks/results/scoreboard/README.md)
@@ -74,6 +76,10 @@ SCOREBOARD = (
     # the test functions of a free dimension at 10-16 columns (17 tasks): the numeric sets above 8 columns that are
     # not GP draws (every other such suite is FCNet's 9-column tables)
     ScoreSuite("synthetic-wide", "synthetic-wide", {}, 50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=16),
+    # the 2-D test functions on a 16 x 16 lattice (12 tasks): 2-column grids, as hyperparameter grids often are,
+    # which the routing tells apart from continuous 2-D sets
+    ScoreSuite("grid-d2", "synthetic", {"functions": _GRID_D2, "design": "grid", "n": 256, "standard_dims_only": True},
+               50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=2),
     ScoreSuite("hpobench", "hpobench", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/hpobench"),
     ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet", d=9),
     ScoreSuite("nasbench201", "nasbench201", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/nasbench201"),

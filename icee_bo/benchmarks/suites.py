@@ -104,8 +104,15 @@ def _synthetic_task(name: str, dim: int | None, n: int, design: str, k: int) -> 
         u = torch.quasirandom.SobolEngine(fn.dim, scramble=True, seed=int(rng.integers(2**31))).draw(n).double().numpy()
     elif design == "random":
         u = rng.random((n, fn.dim))
+    elif design == "grid":  # a full factorial lattice, levels spanning each bound, as a hyperparameter grid is
+        levels = round(n ** (1 / fn.dim))
+        if levels ** fn.dim != n or levels < 2:
+            raise InputError(f"design 'grid' needs n = L^d candidates with L >= 2 levels per column; got n={n} for "
+                             f"{name} in d={fn.dim} (nearest: {max(levels, 2) ** fn.dim})")
+        axes = np.meshgrid(*[np.linspace(0.0, 1.0, levels)] * fn.dim, indexing="ij")
+        u = np.stack([a.ravel() for a in axes], axis=1)
     else:
-        raise InputError(f"Unknown design {design!r}; valid designs are ['random', 'sobol']")
+        raise InputError(f"Unknown design {design!r}; valid designs are ['random', 'sobol', 'grid']")
     X = lo + u * (hi - lo)
     with torch.no_grad():
         values = fn.evaluate_true(torch.as_tensor(X)).double().numpy()
