@@ -90,24 +90,31 @@ def test_shipped_model_beats_random_search_on_gp_functions(acquisition):
     assert np.mean(icee) < 0.5 * np.mean(rand), (np.mean(icee), np.mean(rand))
 
 
+def _mean_fraction_better(specs, seeds, optimizers: dict, budgets) -> dict:
+    """Each optimiser's mean fraction of the candidates better than its best at each of ``budgets``, over the tasks of
+    ``specs`` and ``seeds`` (the same first point for all)."""
+    better = {label: [] for label in optimizers}
+    for spec in specs:
+        task = make_task(spec)
+        for seed in seeds:
+            init = initial_indices(task.name, len(task.X), seed)
+            for label, opt in optimizers.items():
+                res = opt.minimize(lambda i: float(task.values[i]), task.X, budget=max(budgets), seed=seed,
+                                   initial_indices=init, by_index=True)
+                frac = regret_curves(task.values, res.indices)[1]
+                better[label].append([frac[b - 1] for b in budgets])
+    return {label: np.mean(v, axis=0) for label, v in better.items()}
+
+
 def test_the_wide_route_beats_v3_and_random_search_on_12_d_test_functions():
     """Continuous 9-16-D sets go to v19's PI policy: on the 12-D forms of the synthetic-wide suite's functions it
     must leave fewer candidates better than its best than v3's EI head (their previous route) and than random search
     (mean over functions and seeds at 25 evaluations, 512 candidates)."""
     names = ["Ackley", "Levy", "Rosenbrock", "StyblinskiTang", "Griewank", "Rastrigin", "Powell", "DixonPrice"]
-    better = {"default": [], "v3": [], "random": []}
-    for spec in build_tasks("synthetic-wide", functions=names, n=512):
-        if spec["dim"] != 12:
-            continue
-        task = make_task(spec)
-        f = lambda i: float(task.values[i])
-        for seed in (0, 1):
-            init = initial_indices(task.name, len(task.X), seed)
-            for label, opt in (("default", Optimizer()), ("v3", Optimizer(model="v3")), ("random", RandomSearch())):
-                res = opt.minimize(f, task.X, budget=25, seed=seed, initial_indices=init, by_index=True)
-                better[label].append(regret_curves(task.values, res.indices)[1][-1])
-    mean = {k: float(np.mean(v)) for k, v in better.items()}
-    assert mean["default"] < 0.7 * mean["v3"] and mean["default"] < 0.5 * mean["random"], mean
+    specs = [s for s in build_tasks("synthetic-wide", functions=names, n=512) if s["dim"] == 12]
+    mean = _mean_fraction_better(specs, (0, 1), {"default": Optimizer(), "v3": Optimizer(model="v3"),
+                                                 "random": RandomSearch()}, (25,))
+    assert mean["default"][0] < 0.7 * mean["v3"][0] and mean["default"][0] < 0.5 * mean["random"][0], mean
 
 
 def test_the_2d_route_beats_v3_on_lattices_of_the_2d_test_functions():
@@ -117,17 +124,8 @@ def test_the_2d_route_beats_v3_on_lattices_of_the_2d_test_functions():
     from icee_bo.benchmarks.scoreboard import SCOREBOARD
 
     entry = next(e for e in SCOREBOARD if e.name == "grid-d2")
-    better = {"default": [], "v3": []}
-    for spec in entry.specs(quick=False):
-        task = make_task(spec)
-        for seed in (0, 1, 2):
-            init = initial_indices(task.name, len(task.X), seed)
-            for label, opt in (("default", Optimizer()), ("v3", Optimizer(model="v3"))):
-                res = opt.minimize(lambda i: float(task.values[i]), task.X, budget=25, seed=seed, initial_indices=init,
-                                   by_index=True)
-                frac = regret_curves(task.values, res.indices)[1]
-                better[label].append([frac[9], frac[24]])
-    mean = {k: np.mean(v, axis=0) for k, v in better.items()}
+    mean = _mean_fraction_better(entry.specs(quick=False), (0, 1, 2),
+                                 {"default": Optimizer(), "v3": Optimizer(model="v3")}, (10, 25))
     assert (mean["default"] < mean["v3"]).all(), mean
 
 
