@@ -61,11 +61,11 @@ class DistanceAttention(nn.Module):
     ``[u_k, -s|u_k|^2, 0]`` (null key: ``[0, 0, 1]``), which gives exactly the bias above.
     """
 
-    def __init__(self, width: int, heads: int):
+    def __init__(self, width: int, heads: int, kv_width: int | None = None):
         super().__init__()
         self.heads = heads
         self.q = nn.Linear(width, width)
-        self.kv = nn.Linear(width, 2 * width)
+        self.kv = nn.Linear(kv_width or width, 2 * width)  # keys and values of width ``width`` from inputs of ``kv_width``
         self.o = nn.Linear(width, width)
         # scales s_h log-spaced over kernel widths the prior covers, s = softplus(raw)
         init = torch.logspace(math.log10(2.0), math.log10(200.0), heads)
@@ -115,12 +115,13 @@ class DistanceAttention(nn.Module):
 
 
 class Block(nn.Module):
-    """Pre-norm distance attention (self-attention with ``mem=None``, else cross-attention) and an MLP."""
+    """Pre-norm distance attention (self-attention with ``mem=None``, else cross-attention to a memory of
+    ``memory_width``, default ``width``) and an MLP."""
 
-    def __init__(self, width: int, heads: int, hidden: int):
+    def __init__(self, width: int, heads: int, hidden: int, memory_width: int | None = None):
         super().__init__()
         self.ln_q = nn.LayerNorm(width)
-        self.attn = DistanceAttention(width, heads)
+        self.attn = DistanceAttention(width, heads, memory_width)
         self.ln_m = nn.LayerNorm(width)
         self.mlp = MLP(width, hidden)
 

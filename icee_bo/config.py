@@ -25,6 +25,8 @@ __all__ = ["TrainConfig", "OBJECTIVES", "WEIGHTINGS", "config_from_dict", "confi
 OBJECTIVES = ("dense", "sparse")
 WEIGHTINGS = ("importance", "none")
 TARGETS = ("sampled", "exact", "exact-latent")
+# train_only: the parameters (name prefixes) a run trains, every other weight frozen at init_from's
+TRAINED_PARTS = {"screen": ("screen.",), "candidates": ("cand_embed.", "cand_blocks.", "ln_out.", "head.", "bar_head.")}
 
 
 @dataclass(frozen=True)
@@ -57,10 +59,16 @@ class TrainConfig:
         checkpoint_every_s: seconds between checkpoints.
         init_from: a model folder to start from (:func:`icee_bo.warm_start.warm_start`: its
             weights where the architectures agree), or ``""`` for a fresh initialisation.
-        train_only: ``""`` (train every weight) or ``"screen"``: train only the first-stage scorer,
+        train_only: ``""`` (train every weight), ``"screen"``: train only the first-stage scorer,
             every other weight frozen at ``init_from``'s (the first stage reads a detached history
             encoding, so this is what joint training does to it, at a fraction of the cost), and
-            validate the cascade (shortlist ``val_shortlist``) instead of the full path.
+            validate the cascade (shortlist ``val_shortlist``) instead of the full path; or
+            ``"candidates"``: train only the candidate path (:data:`TRAINED_PARTS`) on ``init_from``'s
+            frozen history encoder, e.g. a narrower one (``model.candidate_width``).
+        teacher: with ``train_only = "candidates"``, a model folder whose two outputs the candidate path
+            learns on the same queries instead of the labels (the PI logit by squared error, log EI by Huber
+            error with the teacher's targets floored 12 nats below each sequence's best, as the labels
+            are); ``""``: the labels.
         val_shortlist: the cascade's shortlist in ``train_only = "screen"`` validation.
         screen_target: what the first stage learns: ``"labels"`` (the same targets as the full
             model) or ``"distill"`` (the full model's own two outputs on the same queries: the PI
@@ -95,6 +103,7 @@ class TrainConfig:
     checkpoint_every_s: float = 180.0
     init_from: str = ""
     train_only: str = ""
+    teacher: str = ""
     val_shortlist: int = 16
     screen_target: str = "labels"
 
@@ -128,8 +137,12 @@ class TrainConfig:
             raise ConfigError(f"Need lr > 0, 0 <= min_lr_ratio <= 1, warmup >= 0; got {self.lr=}, {self.min_lr_ratio=}, {self.warmup=}")
         if self.grad_clip <= 0 or self.weight_decay < 0:
             raise ConfigError(f"Need grad_clip > 0 and weight_decay >= 0, got {self.grad_clip=}, {self.weight_decay=}")
-        if self.train_only not in ("", "screen"):
-            raise ConfigError(f"train_only must be '' or 'screen', got {self.train_only!r}")
+        if self.train_only not in ("", *TRAINED_PARTS):
+            raise ConfigError(f"train_only must be one of {('', *TRAINED_PARTS)}, got {self.train_only!r}")
+        if self.train_only == "candidates" and not (self.init_from and self.objective == "dense"):
+            raise ConfigError("train_only = 'candidates' needs init_from (the encoder it reads) and the dense objective")
+        if self.teacher and self.train_only != "candidates":
+            raise ConfigError("teacher needs train_only = 'candidates' (the part that learns the teacher's outputs)")
         if self.train_only == "screen" and not (self.model.screen and self.init_from and self.objective == "dense"):
             raise ConfigError("train_only = 'screen' needs model.screen = true, init_from and the dense objective")
         if self.screen_target not in ("labels", "distill"):

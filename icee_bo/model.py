@@ -66,7 +66,10 @@ class ModelConfig:
 
     Attributes:
         d_max: largest input dimension; inputs are zero-padded to it.
-        width: model width.
+        width: model width (the history encoder's, and the candidate path's unless ``candidate_width`` is set).
+        candidate_width: the candidate path's width (0: ``width``). The candidate path's cost grows with N and
+            the history encoder's does not, so a narrow candidate path reading a wide encoder is the cheap way
+            to decide over many candidates (issue 20); its keys and values are projected from the encoder's width.
         heads: attention heads.
         history_layers: self-attention layers over the history.
         candidate_layers: cross-attention layers of the candidate path.
@@ -108,6 +111,7 @@ class ModelConfig:
 
     d_max: int = 8
     width: int = 64
+    candidate_width: int = 0
     heads: int = 4
     history_layers: int = 3
     candidate_layers: int = 2
@@ -124,8 +128,14 @@ class ModelConfig:
     screen_keys: int = 0
 
     def __post_init__(self) -> None:
-        if self.width % self.heads:
-            raise ConfigError(f"width must be divisible by heads, got {self.width=}, {self.heads=}")
+        if self.width % self.heads or self.cand_width % self.heads:
+            raise ConfigError(f"width and candidate_width must be divisible by heads, got {self.width=}, "
+                              f"{self.candidate_width=}, {self.heads=}")
+        if self.candidate_width < 0:
+            raise ConfigError(f"candidate_width must be >= 0 (0: width), got {self.candidate_width}")
+        if self.screen and self.cand_width != self.width:
+            raise ConfigError("a first stage (screen = true) reads candidate states of the model's width: "
+                              f"candidate_width must be 0 or {self.width}, got {self.candidate_width}")
         if self.score_rule not in SCORE_RULES:
             raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
         if self.predictive_bars < 0 or self.predictive_bars == 1:
@@ -143,6 +153,11 @@ class ModelConfig:
             raise ConfigError("ei_head needs the dense objective's score_rule='logsigmoid'")
         if self.acquisition not in self.acquisitions:
             raise ConfigError(f"acquisition must be one of {self.acquisitions} for this model, got {self.acquisition!r}")
+
+    @property
+    def cand_width(self) -> int:
+        """The candidate path's width."""
+        return self.candidate_width or self.width
 
     @property
     def acquisitions(self) -> tuple[str, ...]:
@@ -170,17 +185,18 @@ class ICEEModel(nn.Module):
     def __init__(self, cfg: ModelConfig):
         super().__init__()
         self.cfg = cfg
-        w, D = cfg.width, cfg.d_max
+        w, wc, D = cfg.width, cfg.cand_width, cfg.d_max
         n_in = (3 if cfg.categorical else 2) * D  # coordinates, active-dimension mask[, categorical flag]
-        self.cand_embed = nn.Sequential(nn.Linear(n_in, w), nn.ReLU(), nn.Linear(w, w))
+        self.cand_embed = nn.Sequential(nn.Linear(n_in, wc), nn.ReLU(), nn.Linear(wc, wc))
         self.hist_embed = nn.Sequential(nn.Linear(n_in + N_HIST_FEATURES[cfg.value_features], w), nn.ReLU(), nn.Linear(w, w))
         self.null = nn.Parameter(torch.zeros(1, 1, w))
         self.hist_blocks = nn.ModuleList(Block(w, cfg.heads, cfg.mlp_ratio * w) for _ in range(cfg.history_layers))
         self.ln_mem = nn.LayerNorm(w)
-        self.cand_blocks = nn.ModuleList(Block(w, cfg.heads, cfg.mlp_ratio * w) for _ in range(cfg.candidate_layers))
-        self.ln_out = nn.LayerNorm(w)
-        self.head = nn.Linear(w, 2)
-        self.bar_head = nn.Linear(w, cfg.predictive_bars) if cfg.predictive_bars else None
+        self.cand_blocks = nn.ModuleList(Block(wc, cfg.heads, cfg.mlp_ratio * wc, memory_width=w)
+                                         for _ in range(cfg.candidate_layers))
+        self.ln_out = nn.LayerNorm(wc)
+        self.head = nn.Linear(wc, 2)
+        self.bar_head = nn.Linear(wc, cfg.predictive_bars) if cfg.predictive_bars else None
         if self.bar_head is not None:
             self.register_buffer("bar_borders", bars.bar_borders(cfg.predictive_bars).float(), persistent=False)
         self.screen = Screen(w, heads=cfg.screen_heads) if cfg.screen else None
@@ -241,7 +257,7 @@ class ICEEModel(nn.Module):
             d: ``(S,)`` active dimensions.
 
         Returns:
-            ``(S, N, width)``.
+            ``(S, N, cfg.cand_width)``.
         """
         return self.cand_embed(self._inputs(x, d, cat))
 

@@ -12,6 +12,11 @@ source's history blocks are copied into the first ones, and each extra block sta
 (its attention output and MLP output projections zero, so the residual stream passes unchanged). The
 deeper encoder first computes exactly what the source did and trains its new capacity from there; the
 history encoder's cost does not grow with the number of candidates.
+
+A model with another candidate path (``candidate_width``, ``candidate_layers``) can begin from the source's
+history encoder: the candidate path's tensors of another shape keep their fresh initialisation (with the same
+width, the source's first candidate blocks, output norm and head are copied), so ``train_only = "candidates"``
+can train a cheaper candidate path on a trained encoder.
 """
 
 from __future__ import annotations
@@ -54,8 +59,8 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
 
     Args:
         model: the new model (freshly initialised).
-        source: a trained model with ``width``, ``heads``, ``candidate_layers`` and ``mlp_ratio`` equal
-            to ``model``'s, ``history_layers`` and ``d_max`` no larger.
+        source: a trained model with ``width``, ``heads`` and ``mlp_ratio`` equal to ``model``'s,
+            ``history_layers`` and ``d_max`` no larger (its candidate path may differ).
 
     Returns:
         The names of ``model``'s tensors that kept their fresh initialisation.
@@ -64,7 +69,7 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
         ConfigError: the architectures differ beyond the inputs.
     """
     a, b = source.cfg, model.cfg
-    for k in ("width", "heads", "candidate_layers", "mlp_ratio"):
+    for k in ("width", "heads", "mlp_ratio"):
         if getattr(a, k) != getattr(b, k):
             raise ConfigError(f"Cannot warm-start: {k} differs ({getattr(a, k)} in the source, {getattr(b, k)} here)")
     if a.history_layers > b.history_layers:
@@ -76,7 +81,7 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
     fresh = []
     with torch.no_grad():
         for name, t in new.items():
-            if name in INPUT_LAYERS:
+            if name in INPUT_LAYERS and old[name].shape[0] == t.shape[0]:  # (a narrower candidate path: fresh)
                 w_old = old[name]
                 out = torch.zeros_like(t)
                 src = dict(zip([n for n, _ in _blocks(a)], range(0, 3 * a.d_max, a.d_max)))
@@ -90,7 +95,7 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
                         for i in olds:
                             out[:, n0 + j] += w_old[:, o0 + i]
                 t.copy_(out)
-            elif name in old and old[name].shape == t.shape:
+            elif name in old and old[name].shape == t.shape and name not in INPUT_LAYERS:
                 t.copy_(old[name])
             else:
                 fresh.append(name)

@@ -91,8 +91,8 @@ def test_non_finite_loss_stops_and_keeps_checkpoint(tmp_path, monkeypatch):
     before = (tmp_path / "model.safetensors").read_bytes()
     real = training.batch_loss
 
-    def bad(model, batch, cfg, denom):
-        return real(model, batch, cfg, denom) * float("nan")
+    def bad(model, batch, cfg, denom, **kw):
+        return real(model, batch, cfg, denom, **kw) * float("nan")
 
     monkeypatch.setattr(training, "batch_loss", bad)
     with pytest.raises(training.TrainingError, match="step 10"), pytest.warns(RuntimeWarning, match="steps: 10 -> 20"):

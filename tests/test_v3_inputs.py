@@ -273,3 +273,43 @@ def test_the_default_on_a_five_level_categorical_set_decides_by_v18_invariantly_
     c = opt.minimize(f, X, budget=20, seed=0).indices
     d = opt.minimize(g, X2, budget=20, seed=0).indices
     assert not np.array_equal(c, d)
+
+
+def test_a_narrow_candidate_path_learns_a_teacher_on_its_frozen_encoder(tmp_path):
+    """issue 20: a cheaper candidate path (candidate_width, fewer blocks) starts from a trained model's
+    history encoder and learns that model's outputs; the encoder stays exactly as it was."""
+    from icee_bo.checkpoints import load_model, save_model
+    from icee_bo.config import TrainConfig
+    from icee_bo.data import prior_batches
+    from icee_bo.training import batch_loss, train
+
+    base = _model(d_max=3, categorical=False, screen=False, candidate_layers=2, value_features="z+rank")
+    save_model(tmp_path / "base", base)
+    narrow = dataclasses.replace(base.cfg, candidate_width=8, candidate_layers=1)
+    common = dict(prior=GPPriorConfig(d_min=1, d_max=3, pad_to=3), model=narrow, warmup=1, val_every=40,
+                  val_tasks=4, val_n=24, val_budget=6, n_range=(24, 32), t_max=8, batch_size=4, prefixes=2, queries=8)
+    with pytest.raises(ConfigError, match="init_from"):
+        TrainConfig(**common, steps=2, train_only="candidates")
+    with pytest.raises(ConfigError, match="teacher"):
+        TrainConfig(**common, steps=2, init_from=str(tmp_path / "base"), teacher=str(tmp_path / "base"))
+    with pytest.raises(ConfigError, match="candidate_width"):
+        ModelConfig(width=32, heads=2, candidate_width=7)
+    cfg = TrainConfig(**common, steps=80, lr=3e-3, init_from=str(tmp_path / "base"), train_only="candidates",
+                      teacher=str(tmp_path / "base"))
+    student = ICEEModel(narrow)
+    fresh = warm_start(student, base)
+    assert fresh and all(n.startswith(("cand_embed.", "cand_blocks.", "ln_out.", "head.")) for n in fresh)
+    batch = prior_batches(cfg)(10_000)  # data no training step sees
+    with torch.no_grad():
+        before = float(batch_loss(student, batch, cfg, denom=8, teacher=base))
+    train(cfg, tmp_path / "run", progress=False)
+    after = load_model(tmp_path / "run").eval()
+    assert after.cfg.cand_width == 8 and len(after.cand_blocks) == 1
+    a, b = base.state_dict(), after.state_dict()
+    encoder = [k for k in b if k.startswith(("hist_embed.", "hist_blocks.", "ln_mem.", "null"))]
+    assert encoder and all(torch.equal(a[k], b[k]) for k in encoder)
+    with torch.no_grad():
+        assert float(batch_loss(after, batch, cfg, denom=8, teacher=base)) < 0.5 * before
+    x = torch.rand(1, 40, 3, generator=torch.Generator().manual_seed(2))
+    scores = CandidateScorer(after, x, acquisition="ei").log_scores(torch.tensor([[1, 5, 9]]), torch.tensor([[0.3, -0.2, 0.8]]))
+    assert torch.isfinite(scores).all()

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import torch
 
-from icee_bo.checkpoints import save_model
+from icee_bo.checkpoints import load_model, save_model
 from icee_bo.config import TrainConfig
 from icee_bo.data import Batch, BatchSource, TaskSampler, prior_batches
 from icee_bo.denormals import flush_denormals
@@ -57,9 +57,14 @@ class _Objective(torch.nn.Module):
     def __init__(self, model: ICEEModel, cfg: TrainConfig):
         super().__init__()
         self.model, self.cfg = model, cfg
+        self._teacher = None  # not a submodule: never trained, saved or synchronised
+        if cfg.teacher:
+            teacher = load_model(cfg.teacher, device=next(model.parameters()).device).eval()
+            self._teacher = teacher.requires_grad_(False)
 
     def forward(self, batch: Batch) -> torch.Tensor:
-        return batch_loss(self.model, batch, self.cfg, denom=self.cfg.batch_size * self.cfg.prefixes)
+        return batch_loss(self.model, batch, self.cfg, denom=self.cfg.batch_size * self.cfg.prefixes,
+                          teacher=self._teacher)
 
 
 def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",

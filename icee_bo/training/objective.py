@@ -2,7 +2,8 @@
 
 Terms: the *first stage* is the model's cheap scorer (config key ``screen``, weights
 ``screen.*``); ``train_only = "screen"`` trains it alone, on the labels or distilled from the
-full model.
+full model. ``train_only = "candidates"`` trains the candidate path alone, on the labels or distilled
+from a teacher model (``TrainConfig.teacher``).
 """
 
 from __future__ import annotations
@@ -33,7 +34,7 @@ def _dense_loss(model: ICEEModel, logits: torch.Tensor, batch: Batch, cfg: Train
             # does not matter); sampled targets stay in EI units
             log_t = torch.log(batch.improvement.clamp_min(1e-30))
             top = torch.where(batch.q_valid, log_t, -math.inf).amax(1, keepdim=True)
-            log_t = torch.maximum(log_t, top - 12.0)
+            log_t = torch.maximum(log_t, top - LOG_EI_FLOOR)
             log_err = F.smooth_l1_loss(logits[..., 1], log_t, reduction="none", beta=1.0)
             err = torch.where(batch.exact.unsqueeze(1), log_err, err)
         loss = loss + cfg.ei_weight * (err * batch.q_valid).sum() / (denom * Q)
@@ -44,9 +45,16 @@ def _dense_loss(model: ICEEModel, logits: torch.Tensor, batch: Batch, cfg: Train
     return loss
 
 
-def _distillation_loss(first: torch.Tensor, teacher: torch.Tensor, batch: Batch, denom: int) -> torch.Tensor:
-    """The first stage's outputs against the full model's: squared error of the c=1 logit, Huber of the second."""
+def _distillation_loss(first: torch.Tensor, teacher: torch.Tensor, batch: Batch, denom: int,
+                       floor: float | None = None) -> torch.Tensor:
+    """A student's outputs (the first stage's, or a candidate path's) against a teacher's (the full model's):
+    squared error of the c=1 logit, Huber of the second; ``floor``: the teacher's second output (log EI) raised
+    to at most that many nats below each sequence's largest."""
     Q = teacher.shape[1]
+    if floor is not None:
+        second = teacher[..., 1]
+        top = torch.where(batch.q_valid, second, -math.inf).amax(1, keepdim=True)
+        teacher = torch.stack([teacher[..., 0], torch.maximum(second, top - floor)], -1)
     err = (first[..., 0] - teacher[..., 0]).square() + F.smooth_l1_loss(first[..., 1], teacher[..., 1],
                                                                          reduction="none", beta=1.0)
     return (err * batch.q_valid).sum() / (denom * Q)
@@ -59,20 +67,29 @@ def _sparse_loss(logits: torch.Tensor, batch: Batch, denom: int) -> torch.Tensor
     return (batch.weight * nll).sum() / denom
 
 
-def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int) -> torch.Tensor:
+LOG_EI_FLOOR = 12.0  # nats below a sequence's best log EI: the order of hopeless candidates does not matter
+
+
+def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int,
+               teacher: ICEEModel | None = None) -> torch.Tensor:
     """Sum of the objective over ``batch``'s rows divided by ``denom`` rows.
 
     Dividing by the global number of rows (rather than this shard's) makes the average of
     data-parallel shards' gradients equal to the single-process gradient. A model with a
     first stage (``cfg.model.screen``) adds the same objective of its outputs, computed on a
     detached history encoding and candidate embedding, so the full model's gradient is
-    unchanged by it.
+    unchanged by it. ``teacher`` (``cfg.teacher`` loaded): the candidate path learns its outputs.
     """
     if cfg.train_only == "screen":  # the rest is frozen: its forward pass needs no graph
         out = model(batch, full=cfg.screen_target == "distill", first_stage=True, frozen=True)
         if out.full is None:
             return _dense_loss(model, out.first_stage, batch, cfg, denom)
         return _distillation_loss(out.first_stage, out.full, batch, denom)
+    if teacher is not None:
+        with torch.no_grad():
+            target = teacher(batch, first_stage=False).full
+        return _distillation_loss(model(batch, first_stage=False).full[..., :2], target[..., :2], batch, denom,
+                                  floor=LOG_EI_FLOOR if model.cfg.ei_output == "log" else None)
     if cfg.objective == "dense":
         out = model(batch)
         loss = _dense_loss(model, out.full, batch, cfg, denom)

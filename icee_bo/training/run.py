@@ -14,7 +14,7 @@ from typing import Callable
 import torch
 
 from icee_bo.checkpoints import checkpoint_file, load_model, save_model
-from icee_bo.config import TrainConfig, config_from_dict, config_to_dict, dump_config
+from icee_bo.config import TRAINED_PARTS, TrainConfig, config_from_dict, config_to_dict, dump_config
 from icee_bo.errors import InputError, TrainingError
 from icee_bo.model import ICEEModel
 from icee_bo.warm_start import warm_start
@@ -119,7 +119,7 @@ def _optimiser(model: ICEEModel, cfg: TrainConfig):
     """AdamW over the trained parameters (``cfg.train_only``: the rest frozen; no weight decay on
     vectors) and the warmup + cosine schedule."""
     for n_, p in model.named_parameters():
-        p.requires_grad_(not cfg.train_only or n_.startswith(cfg.train_only + "."))
+        p.requires_grad_(not cfg.train_only or n_.startswith(TRAINED_PARTS[cfg.train_only]))
     trained = [(n_, p) for n_, p in model.named_parameters() if p.requires_grad]
     decay = [p for n_, p in trained if p.ndim >= 2]
     no_decay = [p for n_, p in trained if p.ndim < 2]
