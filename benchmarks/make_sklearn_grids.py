@@ -41,12 +41,12 @@ def _grids() -> dict:
     """name -> (dataset, task, estimator factory(params) -> estimator, {param: levels})."""
     from sklearn.ensemble import ExtraTreesClassifier, HistGradientBoostingClassifier
     from sklearn.kernel_ridge import KernelRidge
-    from sklearn.linear_model import SGDClassifier
+    from sklearn.linear_model import ElasticNet, SGDClassifier
     from sklearn.neighbors import KNeighborsClassifier, KNeighborsRegressor
     from sklearn.tree import DecisionTreeRegressor
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import MinMaxScaler, RobustScaler, StandardScaler
-    from sklearn.svm import SVC
+    from sklearn.svm import SVC, SVR
 
     scalers = {"standard": StandardScaler, "minmax": MinMaxScaler, "robust": RobustScaler}
 
@@ -110,6 +110,21 @@ def _grids() -> dict:
             "criterion": ["squared_error", "friedman_mse", "absolute_error", "poisson"],
             "max_depth": [1, 2, 3, 4, 6, 8, 12, 16], "min_samples_leaf": [1, 2, 5, 10, 20, 50],
             "max_features": [0.25, 0.5, 0.75, 1.0]}),
+        # two numeric hyperparameters each (the suite sklearn-grids-d2): the 2-column grids a user tunes by hand
+        "svc-rbf-breast-cancer-2d": ("breast_cancer", "classification", lambda p: make_pipeline(
+            StandardScaler(), SVC(C=p["C"], gamma=p["gamma"])), {"C": _log(-2, 4, 24), "gamma": _log(-5, 1, 24)}),
+        "krr-rbf-friedman1-2d": ("make_friedman1", "regression", lambda p: make_pipeline(
+            StandardScaler(), KernelRidge(kernel="rbf", **p)), {"alpha": _log(-4, 2, 24), "gamma": _log(-4, 1, 24)}),
+        "svr-diabetes-2d": ("diabetes", "regression", lambda p: make_pipeline(StandardScaler(), SVR(**p)), {
+            "C": _log(-1, 4, 24), "epsilon": _log(0, 2.2, 16)}),
+        "tree-diabetes-2d": ("diabetes", "regression", lambda p: DecisionTreeRegressor(random_state=0, **p), {
+            "max_depth": list(range(1, 21)), "min_samples_leaf": sorted({int(round(v)) for v in np.logspace(0, 2, 30)})}),
+        "knn-friedman1-2d": ("make_friedman1", "regression", lambda p: make_pipeline(
+            StandardScaler(), KNeighborsRegressor(**p)), {"n_neighbors": list(range(1, 41)),
+                                                          "p": [1.0, 1.25, 1.5, 2.0, 3.0, 4.0, 6.0, 8.0]}),
+        "elasticnet-diabetes-2d": ("diabetes", "regression", lambda p: make_pipeline(
+            StandardScaler(), ElasticNet(max_iter=5000, **p)), {
+            "alpha": _log(-4, 1, 32), "l1_ratio": [0.01, 0.05, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99, 1.0]}),
     }
 
 

@@ -120,12 +120,16 @@ def test_sklearn_grids_are_committed_full_grids():
     from icee_bo.benchmarks.hpo_tables import dataset_names
 
     names = dataset_names("sklearn-grids")
-    assert len(names) == 10 and len(build_tasks("sklearn-grids")) == 10
-    # the scoreboard's grid suites split them: the first six, and four whose categorical column has four levels
+    assert len(names) == 16 and len(build_tasks("sklearn-grids")) == 16
+    # the scoreboard's grid suites split them: the first six, four whose categorical column has four levels, and six
+    # of two numeric columns
     suites = {e.name: e for e in SCOREBOARD}
     six = {s["dataset"] for s in suites["sklearn-grids"].specs(quick=True)}
     four = {s["dataset"] for s in suites["sklearn-grids-cat4"].specs(quick=True)}
-    assert len(six) == 6 and len(four) == 4 and six | four == set(names)
+    two = {s["dataset"]: s for s in suites["sklearn-grids-d2"].specs(quick=True)}
+    assert len(six) == 6 and len(four) == 4 and len(two) == 6 and six | four | set(two) == set(names)
+    assert all(load_table("sklearn-grids", n).X.shape[1] == 2 and not any(load_table("sklearn-grids", n).categorical)
+               for n in two)
     assert all(max(len(ch) for ch, c in zip(t.choices, t.categorical) if c) == 4
                for t in (load_table("sklearn-grids", n) for n in four))
     for name in names:

@@ -59,7 +59,7 @@ def _properties(benchmark: str):
 
 
 def dataset_names(benchmark: str) -> list[str]:
-    """Datasets of one benchmark (``hpobench``: 8, ``fcnet``: 4, ``nasbench201``: 3, ``sklearn-grids``: 10)."""
+    """Datasets of one benchmark (``hpobench``: 8, ``fcnet``: 4, ``nasbench201``: 3, ``sklearn-grids``: 16)."""
     if benchmark == "sklearn-grids":
         return sorted(p.stem for p in GRIDS.glob("*.json"))
     return list(_properties(benchmark).available_dataset_names)

@@ -57,11 +57,13 @@ class ScoreSuite:
 
 
 _V3 = "benchmarks/results/v3"
-# the sklearn-grids tables (benchmarks/make_sklearn_grids.py), by suite: the first six, and four with a categorical
-# column of four levels
+# the sklearn-grids tables (benchmarks/make_sklearn_grids.py), by suite: the first six, four with a categorical
+# column of four levels, and six of two numeric columns
 _GRIDS = ["extratrees-make-classification", "hgb-breast-cancer", "knn-diabetes", "krr-friedman1", "sgd-digits",
           "svc-breast-cancer"]
 _GRIDS_CAT4 = ["knn-metric-wine", "sgd-penalty-wine", "svc-kernel-wine", "tree-criterion-diabetes"]
+_GRIDS_D2 = ["svc-rbf-breast-cancer-2d", "krr-rbf-friedman1-2d", "svr-diabetes-2d", "tree-diabetes-2d", "knn-friedman1-2d",
+             "elasticnet-diabetes-2d"]
 _GRID_D2 = ["Branin", "SixHumpCamel", "Ackley", "Levy", "Rosenbrock", "Michalewicz", "DropWave", "EggHolder", "HolderTable",
             "StyblinskiTang", "Beale", "Griewank"]
 SCOREBOARD = (
@@ -87,6 +89,10 @@ SCOREBOARD = (
     ScoreSuite("fcnet-noisy", "fcnet", {"noisy": True}, 100, (0, 1), (0,), None, f"{_V3}/fcnet-noisy", d=9),
     # small grids (500-1,536 rows), so the quick form keeps all five seeds
     ScoreSuite("sklearn-grids", "sklearn-grids", {"datasets": _GRIDS}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=5),
+    # two numeric hyperparameters each (320-576 rows, cross-validated scores with ties): the 2-column grids of
+    # hyperparameters, where grid-d2's smooth lattices alone decided the 2-D grid route
+    ScoreSuite("sklearn-grids-d2", "sklearn-grids", {"datasets": _GRIDS_D2}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None,
+               d=2),
     # the same tables with each categorical column's levels relabelled at random (one task per order): a
     # default that reads a category's codes as a number must not win by the tables' own (alphabetical) order
     ScoreSuite("sklearn-grids-relabelled", "sklearn-grids", {"datasets": _GRIDS, "level_orders": (1, 2, 3, 4, 5)}, 100,
