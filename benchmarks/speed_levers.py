@@ -3,7 +3,7 @@
 Prints a markdown table: the median of repeated decisions (or of repeated calls of one
 operation at the model's shapes), the lever's time, their ratio, and whether decisions agree.
 
-    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py > benchmarks/results/speed/levers.md
+    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py [--levers threads ops trace compile] > benchmarks/results/speed/levers.md
 
 Run it on a quiet machine (pause any background training).
 """
@@ -81,6 +81,63 @@ def compile_rows() -> list[str]:
             f"{'yes' if same else 'no'} (max score change {float((out - ref).abs().max()):.1e}) |"]
 
 
+class _Traced(torch.nn.Module):
+    """One of the model's two per-decision passes as a module (the tracer keeps its weights as parameters)."""
+
+    def __init__(self, model, part: str):
+        super().__init__()
+        self.model, self.part = model, part
+
+    def forward(self, *a):
+        if self.part == "encode":
+            return self.model.encode_history(*a)[0]
+        q, xc, memory, xh, d = a
+        return self.model.score(q, xc, memory, None, xh, d)
+
+
+def trace_rows() -> list[str]:
+    """``torch.jit.trace`` of the history encoder and the candidate path (without TorchScript's optimising passes,
+    whose first two calls cost ~140 ms more), swapped into the same decision path (``CandidateScorer.log_scores``)
+    and interleaved with the eager one decision by decision."""
+    import warnings
+
+    state, index, yh = _decision(2)
+    state.threads = 1
+    m = state.model
+    enc, score = m.encode_history, m.score
+    xh = state.x[:, index[0]]
+    valid = torch.ones(yh.shape, dtype=torch.bool)
+    ref = state.log_scores(index, yh)
+    with warnings.catch_warnings(), torch.jit.optimized_execution(False):
+        warnings.simplefilter("ignore")  # the tracer's warnings about the branches it fixes (all valid, d = 2)
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            enc_t = torch.jit.trace(_Traced(m, "encode"), (xh, yh, valid, state.d), check_trace=False)
+            memory = enc(xh, yh, valid, state.d)[0]
+            score_t = torch.jit.trace(_Traced(m, "score"), (state.q, state.x, memory, xh, state.d), check_trace=False)
+        traced_enc = lambda xh, y, v, d, cat=None: (enc_t(xh, y, v, d), None)  # every history entry valid: no mask
+        traced_score = lambda q, xc, mem, mask, xh, d, cat=None: score_t(q, xc, mem, xh, d)
+
+        def decide(traced: bool):
+            m.encode_history, m.score = (traced_enc, traced_score) if traced else (enc, score)
+            return state.log_scores(index, yh)
+
+        try:
+            decide(True)
+            one_off = time.perf_counter() - t0
+            eager_ts, traced_ts = [], []
+            for _ in range(5 * REPEATS):
+                a = time.perf_counter(); decide(False); b = time.perf_counter(); out = decide(True); c = time.perf_counter()
+                eager_ts.append(b - a); traced_ts.append(c - b)
+        finally:
+            m.encode_history, m.score = enc, score
+    eager, tr = 1e3 * float(np.median(eager_ts)), 1e3 * float(np.median(traced_ts))
+    same = torch.equal(out, ref)
+    return [f"| decision, d = 2: `torch.jit.trace` of the history encoder and the candidate path, in the same decision "
+            f"path, interleaved A/B; tracing and the first call {1e3 * one_off:.0f} ms once | {eager:.2f} | {tr:.2f} | "
+            f"{eager / tr:.2f}x | {'yes, bitwise' if same else 'no'} |"]
+
+
 def op_rows() -> list[str]:
     rows = []
     q, k, v = torch.randn(1, 4, 1024, 20), torch.randn(1, 4, 51, 20), torch.randn(1, 4, 51, 16)
@@ -102,12 +159,21 @@ def op_rows() -> list[str]:
     return rows
 
 
-def main() -> None:
+LEVERS = {"threads": threads_rows, "ops": op_rows, "trace": trace_rows, "compile": compile_rows}
+
+
+def main(argv=None) -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--levers", nargs="+", choices=list(LEVERS), default=list(LEVERS), help="which rows (default: all)")
+    args = ap.parse_args(argv)
     torch.manual_seed(0)
     print("| lever | baseline ms | with the lever ms | speed-up | same decision |")
     print("|---|---|---|---|---|")
-    for row in threads_rows() + op_rows() + compile_rows():
-        print(row, flush=True)
+    for name in args.levers:
+        for row in LEVERS[name]():
+            print(row, flush=True)
 
 
 if __name__ == "__main__":
