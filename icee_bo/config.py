@@ -69,6 +69,9 @@ class TrainConfig:
             learns on the same queries instead of the labels (the PI logit by squared error, log EI by Huber
             error with the teacher's targets floored 12 nats below each sequence's best, as the labels
             are); ``""``: the labels.
+        teacher_top_weight: ``lambda >= 0``: each query's distillation error is weighted by ``1 + lambda Q p``, where ``p``
+            is the softmax of the teacher's ranking output (log EI, or the PI logit) over the sequence's Q queries,
+            normalised by ``1 + lambda``; so the queries a greedy decision would choose between weigh more. 0: uniform.
         val_shortlist: the cascade's shortlist in ``train_only = "screen"`` validation.
         screen_target: what the first stage learns: ``"labels"`` (the same targets as the full
             model) or ``"distill"`` (the full model's own two outputs on the same queries: the PI
@@ -104,6 +107,7 @@ class TrainConfig:
     init_from: str = ""
     train_only: str = ""
     teacher: str = ""
+    teacher_top_weight: float = 0.0
     val_shortlist: int = 16
     screen_target: str = "labels"
 
@@ -141,6 +145,8 @@ class TrainConfig:
             raise ConfigError(f"train_only must be one of {('', *TRAINED_PARTS)}, got {self.train_only!r}")
         if self.train_only == "candidates" and not (self.init_from and self.objective == "dense"):
             raise ConfigError("train_only = 'candidates' needs init_from (the encoder it reads) and the dense objective")
+        if self.teacher_top_weight < 0 or (self.teacher_top_weight and not self.teacher):
+            raise ConfigError(f"teacher_top_weight must be >= 0 and needs a teacher, got {self.teacher_top_weight}")
         if self.teacher and self.train_only != "candidates":
             raise ConfigError("teacher needs train_only = 'candidates' (the part that learns the teacher's outputs)")
         if self.train_only == "screen" and not (self.model.screen and self.init_from and self.objective == "dense"):

@@ -313,3 +313,23 @@ def test_a_narrow_candidate_path_learns_a_teacher_on_its_frozen_encoder(tmp_path
     x = torch.rand(1, 40, 3, generator=torch.Generator().manual_seed(2))
     scores = CandidateScorer(after, x, acquisition="ei").log_scores(torch.tensor([[1, 5, 9]]), torch.tensor([[0.3, -0.2, 0.8]]))
     assert torch.isfinite(scores).all()
+
+
+def test_top_weighted_distillation_counts_the_teachers_best_queries_more():
+    from types import SimpleNamespace
+
+    from icee_bo.training.objective import _distillation_loss
+
+    teacher = torch.tensor([[[0.0, 0.0], [0.0, -5.0], [0.0, -5.0], [0.0, -5.0]]])  # query 0 is the teacher's best
+    batch = SimpleNamespace(q_valid=torch.tensor([[True, True, True, True]]))
+    wrong_at = lambda i: teacher + torch.nn.functional.one_hot(torch.tensor(i), 4).view(1, 4, 1).float()
+    uniform = [float(_distillation_loss(wrong_at(i), teacher, batch, denom=1)) for i in (0, 3)]
+    top = [float(_distillation_loss(wrong_at(i), teacher, batch, denom=1, top_weight=4.0)) for i in (0, 3)]
+    assert uniform[0] == pytest.approx(uniform[1]) and top[0] > 3 * top[1]
+    # the weights average to one over a row, so a student wrong everywhere by the same amount loses the same
+    assert float(_distillation_loss(teacher + 1, teacher, batch, denom=1, top_weight=4.0)) == pytest.approx(
+        float(_distillation_loss(teacher + 1, teacher, batch, denom=1)))
+    with pytest.raises(ConfigError, match="teacher_top_weight"):
+        from icee_bo.config import TrainConfig
+
+        TrainConfig(teacher_top_weight=1.0)

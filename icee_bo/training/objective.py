@@ -46,18 +46,24 @@ def _dense_loss(model: ICEEModel, logits: torch.Tensor, batch: Batch, cfg: Train
 
 
 def _distillation_loss(first: torch.Tensor, teacher: torch.Tensor, batch: Batch, denom: int,
-                       floor: float | None = None) -> torch.Tensor:
+                       floor: float | None = None, top_weight: float = 0.0, rank_by: int = 1) -> torch.Tensor:
     """A student's outputs (the first stage's, or a candidate path's) against a teacher's (the full model's):
     squared error of the c=1 logit, Huber of the second; ``floor``: the teacher's second output (log EI) raised
-    to at most that many nats below each sequence's largest."""
+    to at most that many nats below each sequence's largest; ``top_weight`` (lambda): each query's error weighted by
+    ``(1 + lambda Q p) / (1 + lambda)``, ``p`` the softmax of the teacher's output ``rank_by`` over the valid queries."""
     Q = teacher.shape[1]
+    weight = batch.q_valid.float()
+    if top_weight:
+        p = torch.softmax(teacher[..., rank_by].masked_fill(~batch.q_valid, -math.inf), dim=1)
+        p = torch.where(batch.q_valid, p, 0.0)  # a row without a valid query would be NaN
+        weight = weight * (1 + top_weight * batch.q_valid.sum(1, keepdim=True) * p) / (1 + top_weight)
     if floor is not None:
         second = teacher[..., 1]
         top = torch.where(batch.q_valid, second, -math.inf).amax(1, keepdim=True)
         teacher = torch.stack([teacher[..., 0], torch.maximum(second, top - floor)], -1)
     err = (first[..., 0] - teacher[..., 0]).square() + F.smooth_l1_loss(first[..., 1], teacher[..., 1],
                                                                          reduction="none", beta=1.0)
-    return (err * batch.q_valid).sum() / (denom * Q)
+    return (err * weight).sum() / (denom * Q)
 
 
 def _sparse_loss(logits: torch.Tensor, batch: Batch, denom: int) -> torch.Tensor:
@@ -88,8 +94,10 @@ def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int,
     if teacher is not None:
         with torch.no_grad():
             target = teacher(batch, first_stage=False).full
+        log_ei = model.cfg.ei_head and model.cfg.ei_output == "log"
         return _distillation_loss(model(batch, first_stage=False).full[..., :2], target[..., :2], batch, denom,
-                                  floor=LOG_EI_FLOOR if model.cfg.ei_output == "log" else None)
+                                  floor=LOG_EI_FLOOR if log_ei else None, top_weight=cfg.teacher_top_weight,
+                                  rank_by=1 if model.cfg.ei_head else 0)
     if cfg.objective == "dense":
         out = model(batch)
         loss = _dense_loss(model, out.full, batch, cfg, denom)
