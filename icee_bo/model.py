@@ -67,9 +67,9 @@ class ModelConfig:
     Attributes:
         d_max: largest input dimension; inputs are zero-padded to it.
         width: model width (the history encoder's, and the candidate path's unless ``candidate_width`` is set).
-        candidate_width: the candidate path's width (0: ``width``). The candidate path's cost grows with N and
-            the history encoder's does not, so a narrow candidate path reading a wide encoder is the cheap way
-            to decide over many candidates (issue 20); its keys and values are projected from the encoder's width.
+        candidate_width: the candidate path's width (0: ``width``); its keys and values are projected from the
+            encoder's width. The candidate path's cost grows with N and the encoder's does not (issue 20); at
+            N = 1,024 its block count mattered more than its width (``benchmarks/results/speed/lite-2d.md``).
         heads: attention heads.
         history_layers: self-attention layers over the history.
         candidate_layers: cross-attention layers of the candidate path.
