@@ -95,7 +95,7 @@ def warm_start(model: ICEEModel, source: ICEEModel) -> list[str]:
                         for i in olds:
                             out[:, n0 + j] += w_old[:, o0 + i]
                 t.copy_(out)
-            elif name in old and old[name].shape == t.shape and name not in INPUT_LAYERS:
+            elif name in old and old[name].shape == t.shape:
                 t.copy_(old[name])
             else:
                 fresh.append(name)

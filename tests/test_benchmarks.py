@@ -128,8 +128,8 @@ def test_sklearn_grids_are_committed_full_grids():
     four = {s["dataset"] for s in suites["sklearn-grids-cat4"].specs(quick=True)}
     two = {s["dataset"]: s for s in suites["sklearn-grids-d2"].specs(quick=True)}
     assert len(six) == 6 and len(four) == 4 and len(two) == 6 and six | four | set(two) == set(names)
-    assert all(load_table("sklearn-grids", n).X.shape[1] == 2 and not any(load_table("sklearn-grids", n).categorical)
-               for n in two)
+    for t in (load_table("sklearn-grids", n) for n in two):
+        assert t.X.shape[1] == 2 and not any(t.categorical)
     assert all(max(len(ch) for ch, c in zip(t.choices, t.categorical) if c) == 4
                for t in (load_table("sklearn-grids", n) for n in four))
     for name in names:

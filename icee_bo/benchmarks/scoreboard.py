@@ -62,9 +62,9 @@ _V3 = "benchmarks/results/v3"
 _GRIDS = ["extratrees-make-classification", "hgb-breast-cancer", "knn-diabetes", "krr-friedman1", "sgd-digits",
           "svc-breast-cancer"]
 _GRIDS_CAT4 = ["knn-metric-wine", "sgd-penalty-wine", "svc-kernel-wine", "tree-criterion-diabetes"]
-_GRIDS_D2 = ["svc-rbf-breast-cancer-2d", "krr-rbf-friedman1-2d", "svr-diabetes-2d", "tree-diabetes-2d", "knn-friedman1-2d",
+_SKLEARN_GRIDS_D2 = ["svc-rbf-breast-cancer-2d", "krr-rbf-friedman1-2d", "svr-diabetes-2d", "tree-diabetes-2d", "knn-friedman1-2d",
              "elasticnet-diabetes-2d"]
-_GRID_D2 = ["Branin", "SixHumpCamel", "Ackley", "Levy", "Rosenbrock", "Michalewicz", "DropWave", "EggHolder", "HolderTable",
+_LATTICE_FUNCTIONS_D2 = ["Branin", "SixHumpCamel", "Ackley", "Levy", "Rosenbrock", "Michalewicz", "DropWave", "EggHolder", "HolderTable",
             "StyblinskiTang", "Beale", "Griewank"]
 SCOREBOARD = (
     # the gp-prior and synthetic suites are cheap, so their quick form is their full form: one seed of
@@ -80,7 +80,7 @@ SCOREBOARD = (
     ScoreSuite("synthetic-wide", "synthetic-wide", {}, 50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=16),
     # the 2-D test functions on a 16 x 16 lattice (12 tasks): 2-column grids, as hyperparameter grids often are,
     # which the routing tells apart from continuous 2-D sets
-    ScoreSuite("grid-d2", "synthetic", {"functions": _GRID_D2, "design": "grid", "n": 256, "standard_dims_only": True},
+    ScoreSuite("grid-d2", "synthetic", {"functions": _LATTICE_FUNCTIONS_D2, "design": "grid", "n": 256, "standard_dims_only": True},
                50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=2),
     ScoreSuite("hpobench", "hpobench", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/hpobench"),
     ScoreSuite("fcnet", "fcnet", {}, 100, (0, 1, 2, 3, 4), (0,), None, f"{_V3}/fcnet", d=9),
@@ -91,7 +91,7 @@ SCOREBOARD = (
     ScoreSuite("sklearn-grids", "sklearn-grids", {"datasets": _GRIDS}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, d=5),
     # two numeric hyperparameters each (320-576 rows, cross-validated scores with ties): the 2-column grids of
     # hyperparameters, where grid-d2's smooth lattices alone decided the 2-D grid route
-    ScoreSuite("sklearn-grids-d2", "sklearn-grids", {"datasets": _GRIDS_D2}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None,
+    ScoreSuite("sklearn-grids-d2", "sklearn-grids", {"datasets": _SKLEARN_GRIDS_D2}, 100, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None,
                d=2),
     # the same tables with each categorical column's levels relabelled at random (one task per order): a
     # default that reads a category's codes as a number must not win by the tables' own (alphabetical) order

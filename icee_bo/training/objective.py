@@ -20,6 +20,8 @@ from icee_bo.model import ICEEModel
 
 __all__ = ["batch_loss"]
 
+LOG_EI_FLOOR = 12.0  # nats below a sequence's best log EI: the order of hopeless candidates does not matter
+
 
 def _dense_loss(model: ICEEModel, logits: torch.Tensor, batch: Batch, cfg: TrainConfig, denom: int) -> torch.Tensor:
     """The dense objective of outputs ``logits`` ``(S, Q, 2)`` (the full model's or the first stage's)."""
@@ -71,9 +73,6 @@ def _sparse_loss(logits: torch.Tensor, batch: Batch, denom: int) -> torch.Tensor
     lg = torch.where(batch.c.view(-1, 1) == 1, logits[..., 0], logits[..., 1]).masked_fill(~batch.q_valid, -math.inf)
     nll = -torch.log_softmax(lg, dim=-1).gather(1, batch.action.view(-1, 1)).squeeze(1)
     return (batch.weight * nll).sum() / denom
-
-
-LOG_EI_FLOOR = 12.0  # nats below a sequence's best log EI: the order of hopeless candidates does not matter
 
 
 def batch_loss(model: ICEEModel, batch: Batch, cfg: TrainConfig, denom: int,
