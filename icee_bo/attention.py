@@ -46,7 +46,7 @@ class MLP(nn.Module):
         self.proj = nn.Linear(hidden, width)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.proj(F.relu(self.fc(x)))
+        return self.proj(F.relu(self.fc(x), inplace=True))  # in place: the hidden layer is a fresh tensor
 
 
 class DistanceAttention(nn.Module):
@@ -71,30 +71,55 @@ class DistanceAttention(nn.Module):
         init = torch.logspace(math.log10(2.0), math.log10(200.0), heads)
         self.raw_scale = nn.Parameter(init + torch.log(-torch.expm1(-init)))  # softplus^-1, overflow-safe
 
+    def scales(self) -> torch.Tensor:
+        """``(1, h, 1, 1)`` the heads' distance scales ``s_h``."""
+        return F.softplus(self.raw_scale).view(1, self.heads, 1, 1)
+
+    def query_positions(self, uq: torch.Tensor) -> torch.Tensor:
+        """The position part ``[2s u_q, 1, s|u_q|^2]`` of the augmented queries: ``(S, h, Q, D + 2)`` from
+        ``uq`` ``(S, Q, D)``. It does not depend on the history, so a campaign can compute it once
+        (:meth:`icee_bo.model.ICEEModel.candidate_queries`)."""
+        S, Q, _ = uq.shape
+        s = self.scales()
+        uq2 = uq.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, Q, 1)
+        return torch.cat([(2 * s) * uq.unsqueeze(1), torch.ones_like(uq2).expand(S, self.heads, Q, 1), s * uq2], -1)
+
+    def queries(self, xq: torch.Tensor, q_pos: torch.Tensor) -> torch.Tensor:
+        """Augmented queries ``(S, h, Q, dh + D + 2)`` of the (normed) query states ``xq`` ``(S, Q, w)``, with
+        ``q_pos`` from :meth:`query_positions`."""
+        S, Q, w = xq.shape
+        h, dh = self.heads, w // self.heads
+        q = self.q(xq).view(S, Q, h, dh).transpose(1, 2) * dh**-0.5  # (S, h, Q, dh)
+        return torch.cat([q, q_pos], -1)
+
     def forward(self, xq: torch.Tensor, xkv: torch.Tensor, uq: torch.Tensor, uk: torch.Tensor,
-                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None = None) -> torch.Tensor:
+                key_mask: torch.Tensor | None, mismatch: torch.Tensor | None = None,
+                q_aug: torch.Tensor | None = None) -> torch.Tensor:
         """Args:
-            xq: ``(S, Q, w)`` queries; xkv: ``(S, K, w)`` keys/values, null token first;
-            uq: ``(S, Q, D)`` query positions / sqrt(d); uk: ``(S, K-1, D)`` key positions / sqrt(d);
+            xq: ``(S, Q, w)`` queries (unused when ``q_aug`` is given); xkv: ``(S, K, w)`` keys/values, null token first;
+            uq: ``(S, Q, D)`` query positions / sqrt(d) (unused when ``q_aug`` is given); uk: ``(S, K-1, D)``
+            key positions / sqrt(d);
             key_mask: ``(S, 1, 1, K)`` additive mask (0 valid, -inf padding) or None;
             mismatch: ``(S, 1, Q, K-1)`` categorical mismatches / d (the categorical part of the
-            squared distance), or None when no dimension is categorical.
+            squared distance), or None when no dimension is categorical;
+            q_aug: ``(S, h, Q, dh + D + 2)`` the augmented queries (:meth:`queries`) when already
+            computed, else None.
 
         Returns:
             ``(S, Q, w)``.
         """
-        S, Q, w = xq.shape
+        if q_aug is None:
+            q_aug = self.queries(xq, self.query_positions(uq))
+        S, h, Q, _ = q_aug.shape
         K = xkv.shape[1]
-        h, dh = self.heads, w // self.heads
-        s = F.softplus(self.raw_scale).view(1, h, 1, 1)
-        q = self.q(xq).view(S, Q, h, dh).transpose(1, 2) * dh**-0.5  # (S, h, Q, dh)
+        w = self.o.in_features
+        dh = w // h
+        s = self.scales()
         # a key bias adds q.b_k to every logit of a query alike (the null key included), so it
         # cannot change the softmax; it is left out, which keeps its gradient exactly zero
         b = self.kv.bias
         kv_bias = torch.cat([torch.zeros_like(b[:w]), b[w:]])
         k, v = F.linear(xkv, self.kv.weight, kv_bias).view(S, K, 2, h, dh).permute(2, 0, 3, 1, 4)  # each (S, h, K, dh)
-        uq2 = uq.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, Q, 1)
-        q_aug = torch.cat([q, (2 * s) * uq.unsqueeze(1), torch.ones_like(uq2).expand(S, h, Q, 1), s * uq2], -1)
         uk2 = uk.square().sum(-1, keepdim=True).unsqueeze(1)  # (S, 1, K-1, 1)
         k_pos = torch.cat([uk.unsqueeze(1).expand(S, h, K - 1, -1), -s * uk2, torch.zeros_like(uk2).expand(S, h, K - 1, 1)], -1)
         k_null = torch.zeros(S, h, 1, k_pos.shape[-1], dtype=k.dtype, device=k.device)
@@ -102,7 +127,7 @@ class DistanceAttention(nn.Module):
         k_aug = torch.cat([k, torch.cat([k_null, k_pos], dim=2)], -1)  # (S, h, K, dh + D + 2)
         # the distance bias, softmax and weighted sum stay in fp32 under a bf16 autocast (only the linear
         # layers take bf16): in bf16 a bias of s|u|^2 ~ 100 would carry errors of about one nat
-        with torch.autocast(xq.device.type, enabled=False):
+        with torch.autocast(k.device.type, enabled=False):
             logits = q_aug.float() @ k_aug.float().transpose(-1, -2)  # (S, h, Q, K)
             if mismatch is not None:  # the null key has no position: no mismatch
                 logits = logits - s * F.pad(mismatch, (1, 0))
@@ -125,9 +150,16 @@ class Block(nn.Module):
         self.ln_m = nn.LayerNorm(width)
         self.mlp = MLP(width, hidden)
 
-    def forward(self, x, mem, uq, uk, key_mask, mismatch=None):
+    def forward(self, x, mem, uq, uk, key_mask, mismatch=None, q_aug=None):
+        """``q_aug``: the attention's augmented queries of ``ln_q(x)`` when already computed
+        (:meth:`DistanceAttention.queries`; cross-attention only), else None."""
+        if q_aug is not None:
+            return self._finish(x, self.attn(None, mem, None, uk, key_mask, mismatch, q_aug))
         xn = self.ln_q(x)
-        x = x + self.attn(xn, xn if mem is None else mem, uq, uk, key_mask, mismatch)
+        return self._finish(x, self.attn(xn, xn if mem is None else mem, uq, uk, key_mask, mismatch))
+
+    def _finish(self, x, attended):
+        x = x + attended
         return x + self.mlp(self.ln_m(x))
 
 

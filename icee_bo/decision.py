@@ -176,6 +176,10 @@ class CandidateScorer:
             # the first stage's candidate features, when it may run
             self.cascade = shortlist is not None and shortlist < N
             self.c = model.screen_features(self.q, self.x, self.d, self.cat) if self.cascade else None
+            # the exact path's history-independent queries, in the chunks that log_scores_at scores
+            self.queries = None if self.cascade else [
+                model.candidate_queries(self.q[:, s:s + chunk], self.x[:, s:s + chunk], self.d, self.cat)
+                for s in range(0, N, chunk)]
 
     @property
     def _screen_acquisition(self) -> str:
@@ -255,9 +259,9 @@ class CandidateScorer:
             memory, key_mask = m.encode_history(xh, y, valid, self.d, self.cat)
             t1 = time.perf_counter()
             if not self.cascade:
-                for s in range(0, self.n, self.chunk):
+                for s, queries in zip(range(0, self.n, self.chunk), self.queries):
                     sl = slice(s, s + self.chunk)
-                    logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat)
+                    logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat, queries)
                     out[:, sl] = m.log_policy(logits, self.acquisition)
                 t2 = t1
             else:

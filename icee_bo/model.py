@@ -3,8 +3,9 @@
 The model reads the evaluated history ``(x_j, y_j)`` and scores every candidate in one
 forward pass per decision:
 
-1. ``embed_candidates``: an MLP of each candidate's own coordinates. It does not depend
-   on the history, so a campaign computes it once.
+1. ``embed_candidates``: an MLP of each candidate's own coordinates, and ``candidate_queries``
+   (what the candidate blocks' attention queries need of them). Neither depends on the
+   history, so a campaign computes them once.
 2. ``encode_history``: self-attention over the history tokens plus one learned "null"
    token. Attention logits carry a kernel-like bias ``-s_h ||x_i - x_j||^2 / d`` with a
    learned scale ``s_h`` per head. No positions are used, so the encoding is a function
@@ -25,18 +26,16 @@ return-to-go of past evaluations is a function of their order and carries no inf
 PI given the set, so it is a training target here, not an input. The layers are in
 :mod:`icee_bo.attention`.
 
-A model with ``cfg.screen`` also has a *first stage* (:mod:`icee_bo.first_stage`), a cheap
-scorer that the *cascade* (:class:`icee_bo.decision.CandidateScorer` with a ``shortlist``) runs
-on every candidate before the full model scores the best few. :meth:`ICEEModel.forward` is
-the pass the training loss takes; the scorer runs the same steps with the candidates' part
-cached.
+A model with ``cfg.screen`` also has a *first stage* (:mod:`icee_bo.first_stage`), a cheap scorer that
+the *cascade* (:class:`icee_bo.decision.CandidateScorer` with a ``shortlist``) runs on every candidate
+before the full model scores the best few. :meth:`ICEEModel.forward` is the pass the training loss
+takes; the scorer runs the same steps with the candidates' part cached.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import dataclass
 from typing import NamedTuple
 
 import torch
@@ -47,123 +46,12 @@ from icee_bo import bar_distribution as bars
 from icee_bo.attention import Block, mismatch, positions
 from icee_bo.errors import ConfigError
 from icee_bo.first_stage import Screen
+from icee_bo.model_config import ACQUISITIONS, PREDICTIVE_ACQUISITIONS, RANK_ONLY, SCORE_RULES, ModelConfig
 from icee_bo.value_features import N_HIST_FEATURES, VALUE_FEATURES, history_features
 from icee_bo.values import standardize, value_scale
 
 __all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value_scale", "SCORE_RULES",
            "VALUE_FEATURES", "ACQUISITIONS", "PREDICTIVE_ACQUISITIONS", "RANK_ONLY"]
-
-SCORE_RULES = ("logsigmoid", "logit")
-ACQUISITIONS = ("pi", "ei")
-PREDICTIVE_ACQUISITIONS = ("pred-pi", "pred-ei", "pred-ucb")  # read from the bar distribution
-RANK_ONLY = ("pred-ucb",)  # scores that are not log-probabilities: greedy decisions only
-EI_OUTPUTS = ("softplus", "log")  # what the model's scores rank by: probability or expected improvement
-
-
-@dataclass(frozen=True)
-class ModelConfig:
-    """Architecture of :class:`ICEEModel`.
-
-    Attributes:
-        d_max: largest input dimension; inputs are zero-padded to it.
-        width: model width (the history encoder's, and the candidate path's unless ``candidate_width`` is set).
-        candidate_width: the candidate path's width (0: ``width``); its keys and values are projected from the
-            encoder's width. The candidate path's cost grows with N and the encoder's does not (issue 20); at
-            N = 1,024 its block count mattered more than its width (``benchmarks/results/speed/lite-2d.md``).
-        heads: attention heads.
-        history_layers: self-attention layers over the history.
-        candidate_layers: cross-attention layers of the candidate path.
-        mlp_ratio: hidden width of each MLP, in multiples of ``width``.
-        score_rule: how the ``c=1`` logit maps to ``log p(a | c=1, H)``: ``"logsigmoid"``
-            for the dense objective (the logit estimates PI), ``"logit"`` for the
-            paper's softmax objective.
-        value_features: ``"z"`` (standardised values, gap to the incumbent, incumbent flag,
-            history size) or ``"z+rank"`` (also the normal score of each value's rank,
-            which a monotone transform of ``y`` leaves unchanged) or ``"rank"`` (the four
-            features computed from the normal scores of the ranks instead of ``z``: a function of
-            the ranks only, so decisions are invariant to every increasing transform of ``y``,
-            as in Gaussian-copula BO) or ``"robust+rank"`` (``"z+rank"`` with the z-score replaced by
-            a clipped asinh of the median/MAD z-score, which one outlier cannot collapse;
-            :func:`icee_bo.value_features.robust_z`).
-        categorical: the model reads a per-dimension categorical flag; along a flagged
-            dimension the distance bias counts a mismatch of levels (0 or 1, as a continuous
-            dimension's largest squared distance) instead of the squared coordinate difference,
-            and the coordinate itself (an arbitrary code) is not an input, so decisions do not
-            depend on how the levels are numbered.
-        screen: the model has a first stage (:class:`icee_bo.first_stage.Screen`): a narrow
-            distance-attention reader of the encoded history that scores a candidate in a few
-            thousand multiply-adds, trained on the same targets, for cascades over large sets.
-        screen_heads: attention heads of the first stage.
-        screen_keys: the first stage reads the null token and the ``screen_keys`` best-valued
-            history points only (0: every point), which bounds its cost for long histories.
-        ei_head: the second output estimates expected improvement (dense objective only).
-        ei_output: how that output maps to EI: ``"softplus"`` (``EI = softplus(o)``, trained by
-            squared error on the improvement) or ``"log"`` (``EI = exp(o)``: ``o`` is log EI,
-            trained by squared log error on exact-posterior EI where known, which keeps the
-            ranking of the small EIs of late histories accurate).
-        predictive_bars: ``K > 0``: the model also outputs a predictive distribution of each
-            candidate's observed value, ``K`` logits of a bar distribution
-            (:mod:`icee_bo.bar_distribution`), trained by its log-likelihood, and can rank by the
-            PI, EI or lower quantile read from it (:data:`PREDICTIVE_ACQUISITIONS`); 0: none.
-        acquisition: the rule the optimiser uses by default, one of :attr:`acquisitions`
-            (``"ei"`` needs ``ei_head``, the ``"pred-*"`` rules ``predictive_bars``).
-    """
-
-    d_max: int = 8
-    width: int = 64
-    candidate_width: int = 0
-    heads: int = 4
-    history_layers: int = 3
-    candidate_layers: int = 2
-    mlp_ratio: int = 2
-    score_rule: str = "logsigmoid"
-    value_features: str = "z"
-    ei_head: bool = False
-    ei_output: str = "softplus"
-    acquisition: str = "pi"
-    predictive_bars: int = 0
-    categorical: bool = False
-    screen: bool = False
-    screen_heads: int = 4
-    screen_keys: int = 0
-
-    def __post_init__(self) -> None:
-        if self.width % self.heads or self.cand_width % self.heads:
-            raise ConfigError(f"width and candidate_width must be divisible by heads, got {self.width=}, "
-                              f"{self.candidate_width=}, {self.heads=}")
-        if self.candidate_width < 0:
-            raise ConfigError(f"candidate_width must be >= 0 (0: width), got {self.candidate_width}")
-        if self.screen and self.cand_width != self.width:
-            raise ConfigError("a first stage (screen = true) reads candidate states of the model's width: "
-                              f"candidate_width must be 0 or {self.width}, got {self.candidate_width}")
-        if self.score_rule not in SCORE_RULES:
-            raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
-        if self.predictive_bars < 0 or self.predictive_bars == 1:
-            raise ConfigError(f"predictive_bars must be 0 (none) or at least 2, got {self.predictive_bars}")
-        if self.screen_keys < 0:
-            raise ConfigError(f"screen_keys must be >= 0, got {self.screen_keys}")
-        for name in ("d_max", "width", "heads", "history_layers", "candidate_layers", "mlp_ratio", "screen_heads"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.value_features not in VALUE_FEATURES:
-            raise ConfigError(f"value_features must be one of {VALUE_FEATURES}, got {self.value_features!r}")
-        if self.ei_output not in EI_OUTPUTS:
-            raise ValueError(f"ei_output must be one of {EI_OUTPUTS}, got {self.ei_output!r}")
-        if self.ei_head and self.score_rule != "logsigmoid":
-            raise ConfigError("ei_head needs the dense objective's score_rule='logsigmoid'")
-        if self.acquisition not in self.acquisitions:
-            raise ConfigError(f"acquisition must be one of {self.acquisitions} for this model, got {self.acquisition!r}")
-
-    @property
-    def cand_width(self) -> int:
-        """The candidate path's width."""
-        return self.candidate_width or self.width
-
-    @property
-    def acquisitions(self) -> tuple[str, ...]:
-        """The rules this model can rank candidates by."""
-        own = ACQUISITIONS if self.ei_head else ("pi",)
-        return own + (PREDICTIVE_ACQUISITIONS if self.predictive_bars else ())
 
 
 class Outputs(NamedTuple):
@@ -288,22 +176,38 @@ class ICEEModel(nn.Module):
             tok = blk(tok, None, uq, uh, key_mask, mm)
         return self.ln_mem(tok), key_mask
 
+    def candidate_queries(self, q: torch.Tensor, xc: torch.Tensor, d: torch.Tensor,
+                          cat: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+        """The history-independent part of the candidate blocks' queries (a campaign computes it once;
+        :meth:`score` otherwise does), from ``q`` ``(S, Q, cand_width)`` of :meth:`embed_candidates`, ``xc``
+        ``(S, Q, d_max)``, ``d`` ``(S,)``: for the first block, whose input is ``q``, its augmented queries
+        ``(S, h, Q, dh + max(d) + 2)``; for each later one their position part ``(S, h, Q, max(d) + 2)``."""
+        uc = positions(xc, d, cat)
+        pos = [blk.attn.query_positions(uc) for blk in self.cand_blocks]
+        first = self.cand_blocks[0]
+        return (first.attn.queries(first.ln_q(q), pos[0]), *pos[1:])
+
     def score(self, q: torch.Tensor, xc: torch.Tensor, memory: torch.Tensor, key_mask: torch.Tensor | None,
-              xh: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None) -> torch.Tensor:
+              xh: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None,
+              queries: tuple[torch.Tensor, ...] | None = None) -> torch.Tensor:
         """Logits of every candidate given the encoded history.
 
         Args:
-            q: ``(S, Q, width)`` from :meth:`embed_candidates`; xc: ``(S, Q, d_max)``;
-            memory, key_mask: from :meth:`encode_history`; xh: ``(S, T, d_max)``; d: ``(S,)``.
+            q: ``(S, Q, cand_width)`` from :meth:`embed_candidates`; xc: ``(S, Q, d_max)``;
+            memory, key_mask: from :meth:`encode_history`; xh: ``(S, T, d_max)``; d: ``(S,)``;
+            queries: :meth:`candidate_queries` of these candidates (None: computed here).
 
         Returns:
             ``(S, Q, 2)`` logits for ``c = 1`` and ``c = 0``, followed (``cfg.predictive_bars = K``)
             by the ``K`` bar logits: ``(S, Q, 2 + K)``.
         """
-        uc, uh = positions(xc, d, cat), positions(xh, d, cat)
+        if queries is None:
+            queries = self.candidate_queries(q, xc, d, cat)
+        uh = positions(xh, d, cat)
         mm = mismatch(xc, xh, d, cat)
-        for blk in self.cand_blocks:
-            q = blk(q, memory, uc, uh, key_mask, mm)
+        for i, blk in enumerate(self.cand_blocks):
+            q_aug = queries[0] if i == 0 else blk.attn.queries(blk.ln_q(q), queries[i])
+            q = blk(q, memory, None, uh, key_mask, mm, q_aug=q_aug)
         h = self.ln_out(q)
         if self.bar_head is None:
             return self.head(h)

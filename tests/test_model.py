@@ -68,3 +68,41 @@ def test_choose_never_picks_excluded():
     for mode in ("greedy", "sample"):
         out = choose(s, excl, mode, gen, q=5)
         assert out.min() >= 15 and all(len(set(r.tolist())) == 5 for r in out)
+
+
+def test_scorer_with_cached_queries_matches_the_models_own_pass():
+    """The scorer computes the candidate path's history-independent queries once per campaign
+    (ICEEModel.candidate_queries); its scores must be bitwise those of forward() and of the blocks'
+    own attention (each block normalising its input and building its queries itself), at every
+    block (two here) and in every chunk."""
+    from types import SimpleNamespace
+
+    from icee_bo.attention import positions
+    from icee_bo.model import ICEEModel, ModelConfig
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(3)
+        model = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=2, ei_head=True)).eval()
+        for blk in model.cand_blocks:  # distance scales of their own per block, as training leaves them
+            blk.attn.raw_scale.data.uniform_(0.5, 30.0)
+    gen = torch.Generator().manual_seed(4)
+    x = torch.rand(1, 300, 3, generator=gen)
+    idx = torch.tensor([[3, 10, 20, 7, 150]])
+    y = torch.randn(1, 5, generator=gen, dtype=torch.float64)
+    xp = torch.nn.functional.pad(x, (0, model.cfg.d_max - 3))
+    batch = SimpleNamespace(xh=xp[:, idx[0]], yh=y, valid=torch.ones(1, 5, dtype=torch.bool), xq=xp,
+                            d=torch.tensor([3]), cat=None)
+    with torch.inference_mode():
+        logits = model(batch, full=True, first_stage=False).full
+        memory, key_mask = model.encode_history(batch.xh, y, batch.valid, batch.d)
+        h, uc, uh = model.embed_candidates(xp, batch.d), positions(xp, batch.d, None), positions(batch.xh, batch.d, None)
+        for blk in model.cand_blocks:
+            h = blk(h, memory, uc, uh, key_mask)
+        assert torch.equal(model.head(model.ln_out(h)), logits)
+    for acq in ("pi", "ei"):
+        own = model.log_policy(logits, acq)
+        scorer = CandidateScorer(model, x, acquisition=acq)
+        assert scorer.queries is not None and len(scorer.queries[0]) == 2
+        assert torch.equal(scorer.log_scores(idx, y), own)
+        chunked = CandidateScorer(model, x, acquisition=acq, chunk=128).log_scores(idx, y)
+        assert torch.allclose(chunked, own, atol=1e-5, rtol=0)
