@@ -3,7 +3,7 @@
 Prints a markdown table: the median of repeated decisions (or of repeated calls of one
 operation at the model's shapes), the lever's time, their ratio, and whether decisions agree.
 
-    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py [--levers threads ops trace compile] > benchmarks/results/speed/levers.md
+    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py [--levers threads ops trace compile queries] > benchmarks/results/speed/levers.md
 
 Run it on a quiet machine (pause any background training).
 """
@@ -138,6 +138,32 @@ def trace_rows() -> list[str]:
             f"{eager / tr:.2f}x | {'yes, bitwise' if same else 'no'} |"]
 
 
+def queries_rows() -> list[str]:
+    """The candidate blocks' history-independent queries computed once per campaign (``CandidateScorer.queries``,
+    the shipped path) against recomputed in every decision (what ``ICEEModel.score`` does without them),
+    interleaved decision by decision in the same scorer, at the thread count ``threads="auto"`` picks."""
+    rows = []
+    for d, n, repeats in ((2, 1024, 5 * REPEATS), (8, 1024, 5 * REPEATS), (2, 100_000, 10)):
+        state, index, yh = _decision(d, n)
+        cached, recomputed = state.queries, [None] * len(state.queries)
+        ts = {True: [], False: []}
+        for i in range(repeats):
+            for use in ((True, False) if i % 2 else (False, True)):
+                state.queries = cached if use else recomputed
+                t0 = time.perf_counter()
+                out = state.log_scores(index, yh)
+                ts[use].append(time.perf_counter() - t0)
+                if not use:
+                    ref = out
+        state.queries = cached
+        same = torch.equal(out, ref)
+        base, lever = (1e3 * float(np.median(ts[k])) for k in (False, True))
+        rows.append(f"| decision, d = {d}, N = {n:,}, t = 50: the candidate blocks' history-independent queries "
+                    f"computed once per campaign, interleaved A/B ({state.threads or torch.get_num_threads()} thread(s)) | "
+                    f"{base:.2f} | {lever:.2f} | {base / lever:.2f}x | {'yes, bitwise' if same else 'no'} |")
+    return rows
+
+
 def op_rows() -> list[str]:
     rows = []
     q, k, v = torch.randn(1, 4, 1024, 20), torch.randn(1, 4, 51, 20), torch.randn(1, 4, 51, 16)
@@ -159,7 +185,7 @@ def op_rows() -> list[str]:
     return rows
 
 
-LEVERS = {"threads": threads_rows, "ops": op_rows, "trace": trace_rows, "compile": compile_rows}
+LEVERS = {"threads": threads_rows, "ops": op_rows, "trace": trace_rows, "compile": compile_rows, "queries": queries_rows}
 
 
 def main(argv=None) -> None:

@@ -117,8 +117,11 @@ def auto_shortlist(n: int) -> int | None:
 class CandidateScorer:
     """Scores a fixed candidate set (per task) given histories; batched over B tasks.
 
-    The candidates' own embeddings do not depend on the history, so they are computed
-    once here and reused at every step.
+    The candidates' own embeddings, and on the exact path the candidate blocks' history-independent
+    queries (:meth:`~icee_bo.model.ICEEModel.candidate_queries`), do not depend on the history, so they
+    are computed once here and reused at every step (bitwise the same scores; 1.1-1.2x faster at
+    N = 1,024, ``benchmarks/results/speed/speed.md``). They take ``4 (w + h (dh + 2 d + 4))`` bytes per
+    candidate for width ``w``, ``h`` heads of width ``dh`` and two candidate blocks: 640 at d = 2.
 
     Args:
         model: a trained :class:`ICEEModel` (put in eval mode here).
