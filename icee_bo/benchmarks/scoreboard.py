@@ -72,7 +72,7 @@ SCOREBOARD = (
     ScoreSuite("gp-d2", "gp-prior", {"dims": (2,), "count": 50}, 50, (0,), (0,), None, f"{_V3}/gp-prior-d2"),
     ScoreSuite("gp-d4", "gp-prior", {"dims": (4,), "count": 30}, 50, (0,), (0,), None, f"{_V3}/gp-prior-d4"),
     ScoreSuite("gp-d8", "gp-prior", {"dims": (8,), "count": 30}, 50, (0,), (0,), None, f"{_V3}/gp-prior-d8"),
-    ScoreSuite("gp-d16", "gp-prior", {"dims": (16,), "count": 10}, 50, (0,), (0,), 5, d=16),
+    ScoreSuite("gp-d16", "gp-prior", {"dims": (16,), "count": 30}, 50, (0,), (0,), 5, d=16),
     ScoreSuite("gp-d2-noisy", "gp-prior", {"dims": (2,), "count": 30, "variant": "noisy"}, 50, (0,), (0,), 12),
     ScoreSuite("synthetic", "synthetic", {}, 50, (0, 1, 2, 3, 4), (0, 1, 2, 3, 4), None, f"{_V3}/synthetic-all-dims"),
     # the test functions of a free dimension at 10-16 columns (17 tasks): the numeric sets above 8 columns that are
