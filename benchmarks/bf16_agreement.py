@@ -54,8 +54,10 @@ def main() -> int:
 
 
 def _bf16(score, *args):
+    # the scorer's cached candidate queries (args[7]) were computed in fp32 when it was built: drop them, so
+    # that the whole candidate path, its first block's query projection included, runs under the autocast
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        return score(*args).float()
+        return score(*args[:7]).float()
 
 
 if __name__ == "__main__":

@@ -91,8 +91,8 @@ class _Traced(torch.nn.Module):
     def forward(self, *a):
         if self.part == "encode":
             return self.model.encode_history(*a)[0]
-        q, xc, memory, xh, d = a
-        return self.model.score(q, xc, memory, None, xh, d)
+        q, xc, memory, xh, d, queries = a
+        return self.model.score(q, xc, memory, None, xh, d, None, queries)
 
 
 def trace_rows() -> list[str]:
@@ -114,9 +114,11 @@ def trace_rows() -> list[str]:
         with torch.inference_mode():
             enc_t = torch.jit.trace(_Traced(m, "encode"), (xh, yh, valid, state.d), check_trace=False)
             memory = enc(xh, yh, valid, state.d)[0]
-            score_t = torch.jit.trace(_Traced(m, "score"), (state.q, state.x, memory, xh, state.d), check_trace=False)
+            score_t = torch.jit.trace(_Traced(m, "score"), (state.q, state.x, memory, xh, state.d, state.queries[0]),
+                                      check_trace=False)
         traced_enc = lambda xh, y, v, d, cat=None: (enc_t(xh, y, v, d), None)  # every history entry valid: no mask
-        traced_score = lambda q, xc, mem, mask, xh, d, cat=None: score_t(q, xc, mem, xh, d)
+        # the scorer's cached candidate queries are an input of the trace, as of the eager path
+        traced_score = lambda q, xc, mem, mask, xh, d, cat=None, queries=None: score_t(q, xc, mem, xh, d, queries)
 
         def decide(traced: bool):
             m.encode_history, m.score = (traced_enc, traced_score) if traced else (enc, score)

@@ -10,6 +10,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from icee_bo.distances import add_level_mismatch
+from icee_bo.errors import ConfigError
 
 __all__ = ["MLP", "DistanceAttention", "Block", "positions", "mismatch", "key_softmax", "floor_logits", "WEIGHT_FLOOR"]
 
@@ -96,7 +97,8 @@ class DistanceAttention(nn.Module):
                 key_mask: torch.Tensor | None, mismatch: torch.Tensor | None = None,
                 q_aug: torch.Tensor | None = None) -> torch.Tensor:
         """Args:
-            xq: ``(S, Q, w)`` queries (unused when ``q_aug`` is given); xkv: ``(S, K, w)`` keys/values, null token first;
+            xq: ``(S, Q, w)`` queries (unused when ``q_aug`` is given); xkv: ``(S, K, kv_width)`` keys/values, null
+            token first;
             uq: ``(S, Q, D)`` query positions / sqrt(d) (unused when ``q_aug`` is given); uk: ``(S, K-1, D)``
             key positions / sqrt(d);
             key_mask: ``(S, 1, 1, K)`` additive mask (0 valid, -inf padding) or None;
@@ -154,6 +156,8 @@ class Block(nn.Module):
         """``q_aug``: the attention's augmented queries of ``ln_q(x)`` when already computed
         (:meth:`DistanceAttention.queries`; cross-attention only), else None."""
         if q_aug is not None:
+            if mem is None:
+                raise ConfigError("precomputed queries (q_aug) are for cross-attention to a memory; got mem=None")
             return self._finish(x, self.attn(None, mem, None, uk, key_mask, mismatch, q_aug))
         xn = self.ln_q(x)
         return self._finish(x, self.attn(xn, xn if mem is None else mem, uq, uk, key_mask, mismatch))

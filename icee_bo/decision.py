@@ -35,6 +35,10 @@ CASCADE_MIN_N = 512
 SHORTLIST_MIN = 128
 SHORTLIST_SQRT = 8.0
 SCREEN_CHUNK = 2048
+# the exact path keeps the candidate blocks' history-independent queries (CandidateScorer.queries) when they take at
+# most this many bytes; above (about 7e5 candidates at d = 2 with two blocks) each decision recomputes them, chunk by
+# chunk, so memory stays bounded by ``chunk`` (the cache gained 1.08x at N = 10^5; speed/levers.md, stop 38)
+QUERY_CACHE_MAX_BYTES = 2**28
 
 
 def auto_threads(n: int) -> int:
@@ -120,8 +124,11 @@ class CandidateScorer:
     The candidates' own embeddings, and on the exact path the candidate blocks' history-independent
     queries (:meth:`~icee_bo.model.ICEEModel.candidate_queries`), do not depend on the history, so they
     are computed once here and reused at every step (bitwise the same scores; 1.1-1.2x faster at
-    N = 1,024, ``benchmarks/results/speed/speed.md``). They take ``4 (w + h (dh + 2 d + 4))`` bytes per
-    candidate for width ``w``, ``h`` heads of width ``dh`` and two candidate blocks: 640 at d = 2.
+    N = 1,024, ``benchmarks/results/speed/levers.md``). The queries take ``4 h (dh + L (max(d) + 2))``
+    bytes per candidate (``h`` heads of width ``dh``, ``L`` candidate blocks: 384 at d = 2 for the shipped
+    models), beside the embeddings' ``4 cand_width``; above :data:`QUERY_CACHE_MAX_BYTES` in all they are
+    recomputed in every decision instead. Both reflect the model's weights (and any autocast) when the
+    scorer was built: build a new scorer after the weights change.
 
     Args:
         model: a trained :class:`ICEEModel` (put in eval mode here).
@@ -175,14 +182,17 @@ class CandidateScorer:
         # by default, 1 inside a benchmark worker that was limited to one)
         self.threads = auto_threads(n) if threads == "auto" else threads
         with scoring_context(self.threads):
-            self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, width), once per campaign
+            self.q = model.embed_candidates(self.x, self.d, self.cat)  # (B, N, cand_width), once per campaign
             # the first stage's candidate features, when it may run
             self.cascade = shortlist is not None and shortlist < N
             self.c = model.screen_features(self.q, self.x, self.d, self.cat) if self.cascade else None
-            # the exact path's history-independent queries, in the chunks that log_scores_at scores
-            self.queries = None if self.cascade else [
-                model.candidate_queries(self.q[:, s:s + chunk], self.x[:, s:s + chunk], self.d, self.cat)
-                for s in range(0, N, chunk)]
+            # the exact path's history-independent queries, in the chunks that log_scores_at scores (None: each
+            # decision computes them)
+            starts = range(0, N, chunk)
+            cfg = model.cfg
+            size = 4 * B * N * cfg.heads * (cfg.cand_width // cfg.heads + cfg.candidate_layers * (int(self.d.max()) + 2))
+            self.queries = [None] * len(starts) if self.cascade or size > QUERY_CACHE_MAX_BYTES else [
+                model.candidate_queries(self.q[:, s:s + chunk], self.x[:, s:s + chunk], self.d, self.cat) for s in starts]
 
     @property
     def _screen_acquisition(self) -> str:
@@ -262,7 +272,7 @@ class CandidateScorer:
             memory, key_mask = m.encode_history(xh, y, valid, self.d, self.cat)
             t1 = time.perf_counter()
             if not self.cascade:
-                for s, queries in zip(range(0, self.n, self.chunk), self.queries):
+                for s, queries in zip(range(0, self.n, self.chunk), self.queries, strict=True):
                     sl = slice(s, s + self.chunk)
                     logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat, queries)
                     out[:, sl] = m.log_policy(logits, self.acquisition)

@@ -1,3 +1,4 @@
+import pytest
 import torch
 
 from icee_bo.decision import CandidateScorer, choose
@@ -70,39 +71,89 @@ def test_choose_never_picks_excluded():
         assert out.min() >= 15 and all(len(set(r.tolist())) == 5 for r in out)
 
 
-def test_scorer_with_cached_queries_matches_the_models_own_pass():
+
+_CACHE_CASES = {  # architectures the cached queries must serve: blocks, a narrow candidate path, bars, categorical
+    "two-blocks": dict(candidate_layers=2, ei_head=True),
+    "one-block-narrow": dict(candidate_layers=1, candidate_width=16, ei_head=True),
+    "three-blocks-bars": dict(candidate_layers=3, predictive_bars=8),
+    "categorical": dict(candidate_layers=2, categorical=True, ei_head=True),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_CACHE_CASES))
+def test_scorer_with_cached_queries_matches_the_models_own_pass(case):
     """The scorer computes the candidate path's history-independent queries once per campaign
     (ICEEModel.candidate_queries); its scores must be bitwise those of forward() and of the blocks'
     own attention (each block normalising its input and building its queries itself), at every
-    block (two here) and in every chunk."""
+    block and in every chunk, for two tasks of different d; the queries' formula is the one the
+    attention had before the split; and the scores must come from the cache."""
     from types import SimpleNamespace
 
-    from icee_bo.attention import positions
+    import torch.nn.functional as F
+
+    from icee_bo.attention import mismatch, positions
     from icee_bo.model import ICEEModel, ModelConfig
 
+    kw = _CACHE_CASES[case]
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(3)
-        model = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=2, ei_head=True)).eval()
+        model = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, **kw)).eval()
         for blk in model.cand_blocks:  # distance scales of their own per block, as training leaves them
             blk.attn.raw_scale.data.uniform_(0.5, 30.0)
     gen = torch.Generator().manual_seed(4)
-    x = torch.rand(1, 300, 3, generator=gen)
-    idx = torch.tensor([[3, 10, 20, 7, 150]])
-    y = torch.randn(1, 5, generator=gen, dtype=torch.float64)
-    xp = torch.nn.functional.pad(x, (0, model.cfg.d_max - 3))
-    batch = SimpleNamespace(xh=xp[:, idx[0]], yh=y, valid=torch.ones(1, 5, dtype=torch.bool), xq=xp,
-                            d=torch.tensor([3]), cat=None)
+    x = torch.rand(2, 300, 3, generator=gen)
+    d = torch.tensor([2, 3])
+    x[0, :, 2] = 0.0  # the first task has two dimensions
+    cat = None
+    if kw.get("categorical"):
+        x[..., 1] = torch.randint(0, 3, (2, 300), generator=gen) / 2.0
+        cat = torch.tensor([False, True, False])
+    idx = torch.tensor([[3, 10, 20, 7, 150], [1, 2, 250, 9, 40]])
+    y = torch.randn(2, 5, generator=gen, dtype=torch.float64)
+    xp = F.pad(x, (0, model.cfg.d_max - 3))
+    catp = None if cat is None else F.pad(cat, (0, model.cfg.d_max - 3)).expand(2, -1)
+    xh = torch.gather(xp, 1, idx.unsqueeze(-1).expand(-1, -1, xp.shape[-1]))
+    batch = SimpleNamespace(xh=xh, yh=y, valid=torch.ones(2, 5, dtype=torch.bool), xq=xp, d=d, cat=catp)
+    acqs = model.cfg.acquisitions
     with torch.inference_mode():
         logits = model(batch, full=True, first_stage=False).full
-        memory, key_mask = model.encode_history(batch.xh, y, batch.valid, batch.d)
-        h, uc, uh = model.embed_candidates(xp, batch.d), positions(xp, batch.d, None), positions(batch.xh, batch.d, None)
+        memory, key_mask = model.encode_history(xh, y, batch.valid, d, catp)
+        h, uc, uh = model.embed_candidates(xp, d, catp), positions(xp, d, catp), positions(xh, d, catp)
+        mm = mismatch(xp, xh, d, catp)
         for blk in model.cand_blocks:
-            h = blk(h, memory, uc, uh, key_mask)
-        assert torch.equal(model.head(model.ln_out(h)), logits)
-    for acq in ("pi", "ei"):
-        own = model.log_policy(logits, acq)
-        scorer = CandidateScorer(model, x, acquisition=acq)
-        assert scorer.queries is not None and len(scorer.queries[0]) == 2
-        assert torch.equal(scorer.log_scores(idx, y), own)
-        chunked = CandidateScorer(model, x, acquisition=acq, chunk=128).log_scores(idx, y)
-        assert torch.allclose(chunked, own, atol=1e-5, rtol=0)
+            a = blk.attn  # the augmented queries as the attention built them before the split
+            s = torch.nn.functional.softplus(a.raw_scale).view(1, a.heads, 1, 1)
+            dh = blk.ln_q.normalized_shape[0] // a.heads
+            q = a.q(blk.ln_q(h)).view(2, 300, a.heads, dh).transpose(1, 2) * dh**-0.5
+            uq2 = uc.square().sum(-1, keepdim=True).unsqueeze(1)
+            old = torch.cat([q, (2 * s) * uc.unsqueeze(1), torch.ones_like(uq2).expand(2, a.heads, 300, 1), s * uq2], -1)
+            assert torch.equal(a.queries(blk.ln_q(h), a.query_positions(uc)), old)
+            h = blk(h, memory, uc, uh, key_mask, mm)
+        own = model.head(model.ln_out(h))
+        assert torch.equal(own, logits[..., :2])
+    for acq in acqs:
+        scores = model.log_policy(logits, acq)
+        scorer = CandidateScorer(model, x, d=d, acquisition=acq, cat=cat)
+        assert len(scorer.queries) == 1 and len(scorer.queries[0]) == model.cfg.candidate_layers
+        assert torch.equal(scorer.log_scores(idx, y), scores)
+        chunked = CandidateScorer(model, x, d=d, acquisition=acq, chunk=128, cat=cat)
+        assert len(chunked.queries) == 3
+        assert torch.allclose(chunked.log_scores(idx, y), scores, atol=1e-5, rtol=0)
+        first, *rest = scorer.queries[0]  # a changed cache must change the scores: they come from it
+        scorer.queries[0] = (first, *rest[:-1], 2.0 * rest[-1]) if rest else (2.0 * first,)
+        assert not torch.allclose(scorer.log_scores(idx, y), scores, atol=1e-3)
+
+
+def test_scorer_recomputes_queries_above_the_cache_budget(monkeypatch, tiny_model):
+    """Above QUERY_CACHE_MAX_BYTES the exact path keeps no queries and computes them in each decision:
+    the same scores, memory bounded by the chunk."""
+    import icee_bo.decision as decision
+
+    gen = torch.Generator().manual_seed(5)
+    x = torch.rand(1, 200, 3, generator=gen)
+    idx, y = torch.tensor([[4, 8, 15]]), torch.randn(1, 3, generator=gen, dtype=torch.float64)
+    cached = CandidateScorer(tiny_model, x)
+    monkeypatch.setattr(decision, "QUERY_CACHE_MAX_BYTES", 1000)
+    fresh = CandidateScorer(tiny_model, x)
+    assert cached.queries[0] is not None and fresh.queries == [None]
+    assert torch.equal(fresh.log_scores(idx, y), cached.log_scores(idx, y))
