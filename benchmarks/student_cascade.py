@@ -45,7 +45,7 @@ class StudentCascade(Optimizer):
     def prepare(self, X, cat=None):
         state = super().prepare(X, cat)
         teacher, student = state.model.state_dict(), self.student.state_dict()
-        if state.x.shape[-1] >= 2 and int(state.d.max()) == 2 and state.cat is None:
+        if int(state.d.max()) == 2 and state.cat is None:  # the 2-D route (candidates are padded to d_max)
             same = [torch.equal(teacher[n], student[n]) for n in teacher if n.startswith(ENCODER)]
             if not (same and all(same)):
                 raise ValueError("the student's history encoder is not the 2-D route model's")
