@@ -3,7 +3,7 @@
 Prints a markdown table: the median of repeated decisions (or of repeated calls of one
 operation at the model's shapes), the lever's time, their ratio, and whether decisions agree.
 
-    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py [--levers threads ops trace compile queries] > benchmarks/results/speed/levers.md
+    OMP_NUM_THREADS=2 python benchmarks/speed_levers.py [--levers threads ops trace compile queries onnx] > benchmarks/results/speed/levers.md
 
 Run it on a quiet machine (pause any background training).
 """
@@ -166,6 +166,101 @@ def queries_rows() -> list[str]:
     return rows
 
 
+class _Decision(torch.nn.Module):
+    """The history encoder (its value features given) and the candidate path of one decision as one module, for
+    export: every history entry valid, no categorical column, the scorer's cached candidate queries as inputs."""
+
+    def __init__(self, model, d: int, acquisition: str):
+        super().__init__()
+        self.model, self.d, self.acquisition = model, d, acquisition
+
+    def forward(self, xh, features, q, *queries):
+        m, d = self.model, torch.full((1,), self.d, dtype=torch.long)
+        memory, _ = m.encode_history(xh, None, torch.ones(xh.shape[:2], dtype=torch.bool), d, None, features)
+        return m.log_policy(m.score(q, None, memory, None, xh, d, None, queries), self.acquisition)
+
+
+def onnx_rows() -> list[str]:
+    """The same decision run by ONNX Runtime (``pip install onnxruntime onnx``, not a dependency): the graph exported
+    once by ``torch.onnx.export`` (dynamic t and N), the value features (``nanmedian``, which ONNX lacks) computed by
+    torch, interleaved with the eager decision; decisions compared on 40 histories (t = 10-99), and the share of the
+    exported graph's kernel time in matrix products from ONNX Runtime's profiler."""
+    import collections
+    import json
+    import os
+    import tempfile
+    import warnings
+
+    import onnxruntime as ort
+
+    from icee_bo.model import history_features
+
+    rows = []
+    for d in (2, 8):
+        state, index, yh = _decision(d)
+        state.threads = 1
+        m, acq = state.model, state.acquisition
+        feats = lambda y: history_features(y.double(), torch.ones(y.shape, dtype=torch.bool), m.cfg.value_features)
+        xh_of = lambda idx: state.x[:, idx[0]]
+        inputs = ["xh", "features", "q"] + [f"queries{i}" for i in range(len(state.queries[0]))]
+        axes = {"xh": {1: "t"}, "features": {1: "t"}, "q": {1: "N"}, "out": {1: "N"},
+                **{k: {2: "N"} for k in inputs[3:]}}
+        with tempfile.TemporaryDirectory() as tmp, warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the exporter's notes on the branches it fixes
+            path = os.path.join(tmp, "decision.onnx")
+            t0 = time.perf_counter()
+            with torch.no_grad():  # the exporter traces with autograd on: no inference tensors in its inputs
+                args = tuple(a.clone() for a in (xh_of(index), feats(yh), state.q, *state.queries[0]))
+                torch.onnx.export(_Decision(m, d, acq), args, path, input_names=inputs, output_names=["out"],
+                                  dynamic_axes=axes, dynamo=False, opset_version=17)
+            export_s = time.perf_counter() - t0
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = opts.inter_op_num_threads = 1
+            t0 = time.perf_counter()
+            sess = ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
+            session_s = time.perf_counter() - t0
+            used = {i.name for i in sess.get_inputs()}
+            fixed = {k: a.numpy() for k, a in zip(inputs, args) if k in used and k not in ("xh", "features")}
+
+            def run(idx, y):
+                with torch.inference_mode():
+                    feed = {"xh": xh_of(idx).numpy(), "features": feats(y).numpy(), **fixed}
+                return sess.run(None, feed)[0]
+
+            rng = np.random.default_rng(1)
+            agree, worst = 0, 0.0
+            for i in range(40):
+                t = int(rng.integers(10, 100))
+                idx = torch.as_tensor(rng.choice(state.n, size=t, replace=False)).view(1, -1)
+                y = torch.as_tensor(rng.standard_normal(t)).view(1, -1)
+                ref = state.log_scores(idx, y).numpy()
+                out = run(idx, y)
+                worst = max(worst, float(np.abs(out - ref).max()))
+                agree += int(out.argmax() == ref.argmax())
+            ts = {True: [], False: []}
+            for i in range(5 * REPEATS):
+                for use in ((True, False) if i % 2 else (False, True)):
+                    t0 = time.perf_counter()
+                    run(index, yh) if use else state.log_scores(index, yh)
+                    ts[use].append(time.perf_counter() - t0)
+            opts.enable_profiling, opts.profile_file_prefix = True, os.path.join(tmp, "profile")
+            prof = ort.InferenceSession(path, opts, providers=["CPUExecutionProvider"])
+            feed = {"xh": xh_of(index).numpy(), "features": feats(yh).numpy(), **fixed}
+            for _ in range(20):
+                prof.run(None, feed)
+            kernel = collections.Counter()
+            for e in json.load(open(prof.end_profiling())):
+                if e.get("cat") == "Node" and e["name"].endswith("_kernel_time"):
+                    kernel[e["args"]["op_name"]] += e["dur"]
+        base, lever = (1e3 * float(np.median(ts[k])) for k in (False, True))
+        share = kernel["MatMul"] / max(1, sum(kernel.values()))
+        rows.append(f"| decision, d = {d}, N = 1,024, t = 50: ONNX Runtime (1 thread) runs the exported encoder and "
+                    f"candidate path, interleaved A/B; export {export_s:.1f} s and session {1e3 * session_s:.0f} ms once; "
+                    f"matrix products {100 * share:.0f}% of its kernel time | {base:.2f} | {lever:.2f} | "
+                    f"{base / lever:.2f}x | {agree}/40 argmax, max score change {worst:.1e} |")
+    return rows
+
+
 def op_rows() -> list[str]:
     rows = []
     q, k, v = torch.randn(1, 4, 1024, 20), torch.randn(1, 4, 51, 20), torch.randn(1, 4, 51, 16)
@@ -187,7 +282,8 @@ def op_rows() -> list[str]:
     return rows
 
 
-LEVERS = {"threads": threads_rows, "ops": op_rows, "trace": trace_rows, "compile": compile_rows, "queries": queries_rows}
+LEVERS = {"threads": threads_rows, "ops": op_rows, "trace": trace_rows, "compile": compile_rows, "queries": queries_rows,
+          "onnx": onnx_rows}
 
 
 def main(argv=None) -> None:

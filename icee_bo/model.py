@@ -150,19 +150,22 @@ class ICEEModel(nn.Module):
         return self.cand_embed(self._inputs(x, d, cat))
 
     def encode_history(self, xh: torch.Tensor, yh: torch.Tensor, valid: torch.Tensor, d: torch.Tensor,
-                       cat: torch.Tensor | None = None):
+                       cat: torch.Tensor | None = None, features: torch.Tensor | None = None):
         """Encode the history as a set.
 
         Args:
             xh: ``(S, T, d_max)`` evaluated points; yh: ``(S, T)`` their values;
-            valid: ``(S, T)`` bool mask of real (non-padding) entries; d: ``(S,)``.
+            valid: ``(S, T)`` bool mask of real (non-padding) entries; d: ``(S,)``;
+            features: :func:`history_features` of ``yh`` and ``valid`` if already computed (None: computed here).
 
         Returns:
             memory ``(S, T+1, width)`` (null token first) and the additive key mask
             ``(S, 1, 1, T+1)``, or None when every entry is valid.
         """
         S, T, _ = xh.shape
-        tok = self.hist_embed(torch.cat([self._inputs(xh, d, cat), history_features(yh, valid, self.cfg.value_features)], dim=-1))
+        if features is None:
+            features = history_features(yh, valid, self.cfg.value_features)
+        tok = self.hist_embed(torch.cat([self._inputs(xh, d, cat), features], dim=-1))
         tok = torch.cat([self.null.expand(S, 1, -1), tok], dim=1)  # (S, T+1, w)
         key_mask = None
         if not bool(valid.all()):
