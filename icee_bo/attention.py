@@ -167,20 +167,25 @@ class Block(nn.Module):
         return x + self.mlp(self.ln_m(x))
 
 
-def positions(x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor:
+def positions(x: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None,
+              scale: torch.Tensor | None = None) -> torch.Tensor:
     """Positions for the distance bias: continuous coordinates divided by sqrt(d), so that
     squared distances are per-dimension averages; categorical dimensions (``cat``) are zeroed
     (their part of the distance is :func:`mismatch`). Columns beyond the largest active ``d``
     are zero in every row, so they are dropped (an exact saving).
 
     Args:
-        x: ``(S, M, D)``; d: ``(S,)``; cat: ``(S, D)`` bool or None.
+        x: ``(S, M, D)``; d: ``(S,)``; cat: ``(S, D)`` bool or None;
+        scale: ``(S, D)`` per-dimension factors of the positions (a squared distance then weighs
+            dimension ``j`` by ``scale_j^2``), or None (all 1).
 
     Returns:
         ``(S, M, max(d))``.
     """
     u = x if cat is None else x.masked_fill(cat.unsqueeze(1), 0.0)
-    return u[..., : int(d.max())] * d.float().rsqrt().view(-1, 1, 1)
+    m = int(d.max())
+    u = u[..., :m] * d.float().rsqrt().view(-1, 1, 1)
+    return u if scale is None else u * scale[:, None, :m]
 
 
 def mismatch(xq: torch.Tensor, xk: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None) -> torch.Tensor | None:

@@ -126,8 +126,8 @@ class CandidateScorer:
     are computed once here and reused at every step (bitwise the same scores; 1.1-1.2x faster at
     N = 1,024, ``benchmarks/results/speed/levers.md``). The queries take ``4 h (dh + L (max(d) + 2))``
     bytes per candidate (``h`` heads of width ``dh``, ``L`` candidate blocks: 384 at d = 2 for the shipped
-    models), beside the embeddings' ``4 cand_width``; above :data:`QUERY_CACHE_MAX_BYTES` in all they are
-    recomputed in every decision instead. Both reflect the model's weights (and any autocast) when the
+    models), beside the embeddings' ``4 cand_width``; above :data:`QUERY_CACHE_MAX_BYTES` in all, or for a
+    model whose queries read the history (``cfg.relevance``), they are recomputed in every decision instead. Both reflect the model's weights (and any autocast) when the
     scorer was built: build a new scorer after the weights change.
 
     Args:
@@ -191,7 +191,8 @@ class CandidateScorer:
             starts = range(0, N, chunk)
             cfg = model.cfg
             size = 4 * B * N * cfg.heads * (cfg.cand_width // cfg.heads + cfg.candidate_layers * (int(self.d.max()) + 2))
-            self.queries = [None] * len(starts) if self.cascade or size > QUERY_CACHE_MAX_BYTES else [
+            recompute = self.cascade or cfg.relevance or size > QUERY_CACHE_MAX_BYTES  # relevance: they read the history
+            self.queries = [None] * len(starts) if recompute else [
                 model.candidate_queries(self.q[:, s:s + chunk], self.x[:, s:s + chunk], self.d, self.cat) for s in starts]
 
     @property

@@ -50,6 +50,9 @@ from icee_bo.model_config import ACQUISITIONS, PREDICTIVE_ACQUISITIONS, RANK_ONL
 from icee_bo.value_features import N_HIST_FEATURES, VALUE_FEATURES, history_features
 from icee_bo.values import standardize, value_scale
 
+# a relevance scale lies in [e^-3, e^3]: a dimension's squared distances weigh from 1/400 to 400 times the average
+RELEVANCE_LOG_BOUND = 3.0
+
 __all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value_scale", "SCORE_RULES",
            "VALUE_FEATURES", "ACQUISITIONS", "PREDICTIVE_ACQUISITIONS", "RANK_ONLY"]
 
@@ -88,6 +91,10 @@ class ICEEModel(nn.Module):
         if self.bar_head is not None:
             self.register_buffer("bar_borders", bars.bar_borders(cfg.predictive_bars).float(), persistent=False)
         self.screen = Screen(w, heads=cfg.screen_heads) if cfg.screen else None
+        self.relevance = nn.Linear(w, D) if cfg.relevance else None
+        if self.relevance is not None:  # every scale starts at 1: the model first computes what one without does
+            nn.init.zeros_(self.relevance.weight)
+            nn.init.zeros_(self.relevance.bias)
 
     def forward(self, batch, full: bool = True, first_stage: bool | None = None, frozen: bool = False) -> "Outputs":
         """Outputs of the candidates ``batch.xq`` given the history ``batch.xh``, ``batch.yh``, ``batch.valid``.
@@ -179,13 +186,25 @@ class ICEEModel(nn.Module):
             tok = blk(tok, None, uq, uh, key_mask, mm)
         return self.ln_mem(tok), key_mask
 
+    def relevance_scales(self, memory: torch.Tensor) -> torch.Tensor | None:
+        """``(S, d_max)`` per-dimension factors of the candidate path's positions, read from the null token's
+        encoding of the history (``memory`` ``(S, T+1, width)``), each in ``[e^-B, e^B]`` for
+        :data:`RELEVANCE_LOG_BOUND` ``B``: the model's in-context counterpart of a GP's per-dimension
+        lengthscales. None for a model without ``cfg.relevance``."""
+        if self.relevance is None:
+            return None
+        z = self.relevance(memory[:, 0])
+        return torch.exp(RELEVANCE_LOG_BOUND * torch.tanh(z / RELEVANCE_LOG_BOUND))
+
     def candidate_queries(self, q: torch.Tensor, xc: torch.Tensor, d: torch.Tensor,
-                          cat: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
-        """The history-independent part of the candidate blocks' queries (a campaign computes it once;
-        :meth:`score` otherwise does), from ``q`` ``(S, Q, cand_width)`` of :meth:`embed_candidates`, ``xc``
+                          cat: torch.Tensor | None = None, scale: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
+        """The part of the candidate blocks' queries that does not depend on the history (a campaign computes it
+        once; :meth:`score` otherwise does), from ``q`` ``(S, Q, cand_width)`` of :meth:`embed_candidates`, ``xc``
         ``(S, Q, d_max)``, ``d`` ``(S,)``: for the first block, whose input is ``q``, its augmented queries
-        ``(S, h, Q, dh + max(d) + 2)``; for each later one their position part ``(S, h, Q, max(d) + 2)``."""
-        uc = positions(xc, d, cat)
+        ``(S, h, Q, dh + max(d) + 2)``; for each later one their position part ``(S, h, Q, max(d) + 2)``.
+        ``scale``: :meth:`relevance_scales` of the history, for a model with them (whose queries then depend on
+        the history)."""
+        uc = positions(xc, d, cat, scale)
         pos = [blk.attn.query_positions(uc) for blk in self.cand_blocks]
         first = self.cand_blocks[0]
         return (first.attn.queries(first.ln_q(q), pos[0]), *pos[1:])
@@ -198,15 +217,20 @@ class ICEEModel(nn.Module):
         Args:
             q: ``(S, Q, cand_width)`` from :meth:`embed_candidates`; xc: ``(S, Q, d_max)``;
             memory, key_mask: from :meth:`encode_history`; xh: ``(S, T, d_max)``; d: ``(S,)``;
-            queries: :meth:`candidate_queries` of these candidates (None: computed here).
+            queries: :meth:`candidate_queries` of these candidates (None: computed here; a model with
+                ``cfg.relevance`` always computes them, from the history's relevance scales).
 
         Returns:
             ``(S, Q, 2)`` logits for ``c = 1`` and ``c = 0``, followed (``cfg.predictive_bars = K``)
             by the ``K`` bar logits: ``(S, Q, 2 + K)``.
         """
+        scale = self.relevance_scales(memory)
+        if scale is not None and queries is not None:
+            raise ConfigError("a model with relevance scales (cfg.relevance) computes its candidate queries from the "
+                              "history: precomputed queries cannot serve it")
         if queries is None:
-            queries = self.candidate_queries(q, xc, d, cat)
-        uh = positions(xh, d, cat)
+            queries = self.candidate_queries(q, xc, d, cat, scale)
+        uh = positions(xh, d, cat, scale)
         mm = mismatch(xc, xh, d, cat)
         for i, blk in enumerate(self.cand_blocks):
             q_aug = queries[0] if i == 0 else blk.attn.queries(blk.ln_q(q), queries[i])

@@ -61,6 +61,11 @@ class ModelConfig:
             candidate's observed value, ``K`` logits of a bar distribution
             (:mod:`icee_bo.bar_distribution`), trained by its log-likelihood, and can rank by the
             PI, EI or lower quantile read from it (:data:`PREDICTIVE_ACQUISITIONS`); 0: none.
+        relevance: the candidate path's distance bias weighs each input dimension by a factor that the model
+            reads from its encoding of the history (:meth:`icee_bo.model.ICEEModel.relevance_scales`), as a GP
+            fits a lengthscale per dimension; the history encoder's own bias stays isotropic, and a
+            categorical column's mismatch keeps its weight. Its queries then depend on the history, so a
+            campaign cannot cache them (:class:`icee_bo.decision.CandidateScorer`).
         acquisition: the rule the optimiser uses by default, one of :attr:`acquisitions`
             (``"ei"`` needs ``ei_head``, the ``"pred-*"`` rules ``predictive_bars``).
     """
@@ -82,6 +87,7 @@ class ModelConfig:
     screen: bool = False
     screen_heads: int = 4
     screen_keys: int = 0
+    relevance: bool = False
 
     def __post_init__(self) -> None:
         if self.width % self.heads or self.cand_width % self.heads:
@@ -92,6 +98,9 @@ class ModelConfig:
         if self.screen and self.cand_width != self.width:
             raise ConfigError("a first stage (screen = true) reads candidate states of the model's width: "
                               f"candidate_width must be 0 or {self.width}, got {self.candidate_width}")
+        if self.screen and self.relevance:
+            raise ConfigError("a first stage (screen = true) reads isotropic positions: it cannot serve a model with "
+                              "relevance scales (relevance = true)")
         if self.score_rule not in SCORE_RULES:
             raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
         if self.predictive_bars < 0 or self.predictive_bars == 1:

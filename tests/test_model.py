@@ -1,3 +1,5 @@
+import math
+
 import pytest
 import torch
 
@@ -157,3 +159,88 @@ def test_scorer_recomputes_queries_above_the_cache_budget(monkeypatch, tiny_mode
     fresh = CandidateScorer(tiny_model, x)
     assert cached.queries[0] is not None and fresh.queries == [None]
     assert torch.equal(fresh.log_scores(idx, y), cached.log_scores(idx, y))
+
+
+def _relevance_pair():
+    """A model without relevance scales and the same model with them (warm-started: every scale 1)."""
+    import dataclasses
+
+    from icee_bo.model import ICEEModel, ModelConfig
+    from icee_bo.warm_start import warm_start
+
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(6)
+        plain = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=2, ei_head=True)).eval()
+        for blk in plain.cand_blocks:
+            blk.attn.raw_scale.data.uniform_(5.0, 60.0)  # sharp distance biases: positions matter
+        scaled = ICEEModel(dataclasses.replace(plain.cfg, relevance=True)).eval()
+    assert warm_start(scaled, plain) == ["relevance.weight", "relevance.bias"]
+    return plain, scaled
+
+
+def test_relevance_scales_start_as_the_model_without_them_and_weigh_dimensions(monkeypatch):
+    """cfg.relevance: a warm start from a model without scales decides bitwise as it does (every scale 1), in
+    the scorer and in forward(); the scorer keeps no queries for it (they depend on the history); with scales r
+    its candidate path is the plain one's with every position (candidates' and history points') multiplied by r,
+    dimension by dimension; and the scales come from the history (another history, other scales)."""
+    from types import SimpleNamespace
+
+    import torch.nn.functional as F
+
+    import icee_bo.model as model_module
+
+    plain, scaled = _relevance_pair()
+    gen = torch.Generator().manual_seed(7)
+    x = torch.rand(1, 300, 2, generator=gen)
+    idx, y = torch.tensor([[3, 50, 120, 7, 220, 90]]), torch.randn(1, 6, generator=gen, dtype=torch.float64)
+    for acq in ("pi", "ei"):
+        a = CandidateScorer(plain, x, acquisition=acq).log_scores(idx, y)
+        s = CandidateScorer(scaled, x, acquisition=acq)
+        assert s.queries == [None]
+        assert torch.equal(s.log_scores(idx, y), a)
+    xp = F.pad(x, (0, plain.cfg.d_max - 2))
+    xh = xp[:, idx[0]]
+    batch = SimpleNamespace(xh=xh, yh=y, valid=torch.ones(1, 6, dtype=torch.bool), xq=xp, d=torch.tensor([2]), cat=None)
+    with torch.inference_mode():
+        assert torch.equal(scaled(batch).full, plain(batch).full)
+    with torch.no_grad():
+        scaled.relevance.bias.copy_(torch.linspace(-2.0, 2.0, plain.cfg.d_max))  # scales e^-1.7 .. e^1.7
+    with torch.inference_mode():
+        memory, mask = plain.encode_history(xh, y, batch.valid, batch.d)  # the encoder is the same in both
+        r = scaled.relevance_scales(memory)
+        assert torch.allclose(r, torch.exp(3 * torch.tanh(scaled.relevance.bias / 3)).expand(1, -1))
+        q = plain.embed_candidates(xp, batch.d)
+        mine = scaled.score(q, xp, memory, mask, xh, batch.d)
+        positions = model_module.positions  # the plain model with every position of its candidate path scaled by r
+        monkeypatch.setattr(model_module, "positions", lambda x, d, cat, scale=None: positions(x, d, cat) * r[:, None, :2])
+        assert torch.allclose(plain.score(q, xp, memory, mask, xh, batch.d), mine, atol=1e-5, rtol=0)
+        monkeypatch.undo()
+        assert not torch.allclose(plain.score(q, xp, memory, mask, xh, batch.d), mine, atol=1e-2)
+    with torch.no_grad():
+        scaled.relevance.bias.zero_()
+        scaled.relevance.weight.normal_(0.0, 1.0, generator=gen)
+        memory = [scaled.encode_history(xh, yy, batch.valid, batch.d)[0] for yy in (y, -y)]
+        r1, r2 = (scaled.relevance_scales(m) for m in memory)
+    assert r1.shape == (1, plain.cfg.d_max) and not torch.allclose(r1, r2)
+    assert bool(((r1 >= math.exp(-3) - 1e-6) & (r1 <= math.exp(3) + 1e-6)).all())
+
+
+def test_relevance_scales_refuse_precomputed_queries_and_a_first_stage():
+    from icee_bo.errors import ConfigError
+    from icee_bo.model import ModelConfig
+
+    plain, scaled = _relevance_pair()
+    x = torch.rand(1, 50, 2)
+    q = plain.embed_candidates(F_pad(x, plain.cfg.d_max), torch.tensor([2]))
+    queries = plain.candidate_queries(q, F_pad(x, plain.cfg.d_max), torch.tensor([2]))
+    xh = F_pad(x[:, :4], plain.cfg.d_max)
+    memory, mask = scaled.encode_history(xh, torch.randn(1, 4, dtype=torch.float64), torch.ones(1, 4, dtype=torch.bool),
+                                         torch.tensor([2]))
+    with pytest.raises(ConfigError, match="precomputed queries"):
+        scaled.score(q, F_pad(x, plain.cfg.d_max), memory, mask, xh, torch.tensor([2]), None, queries)
+    with pytest.raises(ConfigError, match="first stage"):
+        ModelConfig(screen=True, relevance=True)
+
+
+def F_pad(x, width):
+    return torch.nn.functional.pad(x, (0, width - x.shape[-1]))
