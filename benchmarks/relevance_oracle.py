@@ -27,7 +27,8 @@ from icee_bo.benchmarks.runner import model_identity
 from icee_bo.benchmarks.suites import make_task
 from icee_bo.checkpoints import load_model, shipped_model_path
 from icee_bo.decision import CandidateScorer
-from icee_bo.model import RELEVANCE_LOG_BOUND, ICEEModel, standardize
+from icee_bo.model import ICEEModel, standardize
+from icee_bo.relevance import RELEVANCE_LOG_BOUND
 from icee_bo.warm_start import warm_start
 
 ROOT = Path(__file__).resolve().parent / "results" / "scoreboard"

@@ -275,7 +275,7 @@ class CandidateScorer:
             if not self.cascade:
                 for s, queries in zip(range(0, self.n, self.chunk), self.queries, strict=True):
                     sl = slice(s, s + self.chunk)
-                    logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat, queries)
+                    logits = m.score(self.q[:, sl], self.x[:, sl], memory, key_mask, xh, self.d, self.cat, queries, y)
                     out[:, sl] = m.log_policy(logits, self.acquisition)
                 t2 = t1
             else:
@@ -284,7 +284,7 @@ class CandidateScorer:
                 top = torch.topk(first, self.shortlist, dim=1).indices  # (B, K)
                 t2 = time.perf_counter()
                 pick = lambda v: torch.gather(v, 1, top.unsqueeze(-1).expand(-1, -1, v.shape[-1]))
-                logits = m.score(pick(self.q), pick(self.x), memory, key_mask, xh, self.d, self.cat)
+                logits = m.score(pick(self.q), pick(self.x), memory, key_mask, xh, self.d, self.cat, yh=y)
                 full = m.log_policy(logits, self.acquisition)  # (B, K)
                 # the rest: at least 30 nats below the shortlist, in the first stage's order
                 shift = first.amax(1, keepdim=True) - full.amin(1, keepdim=True) + 30.0

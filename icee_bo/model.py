@@ -46,12 +46,10 @@ from icee_bo import bar_distribution as bars
 from icee_bo.attention import Block, mismatch, positions
 from icee_bo.errors import ConfigError
 from icee_bo.first_stage import Screen
+from icee_bo.relevance import StatisticsRelevance, bounded_scales
 from icee_bo.model_config import ACQUISITIONS, PREDICTIVE_ACQUISITIONS, RANK_ONLY, SCORE_RULES, ModelConfig
 from icee_bo.value_features import N_HIST_FEATURES, VALUE_FEATURES, history_features
 from icee_bo.values import standardize, value_scale
-
-# a relevance scale lies in [e^-3, e^3]: a dimension's squared distances weigh from 1/400 to 400 times the average
-RELEVANCE_LOG_BOUND = 3.0
 
 __all__ = ["ModelConfig", "ICEEModel", "history_features", "standardize", "value_scale", "SCORE_RULES",
            "VALUE_FEATURES", "ACQUISITIONS", "PREDICTIVE_ACQUISITIONS", "RANK_ONLY"]
@@ -91,10 +89,14 @@ class ICEEModel(nn.Module):
         if self.bar_head is not None:
             self.register_buffer("bar_borders", bars.bar_borders(cfg.predictive_bars).float(), persistent=False)
         self.screen = Screen(w, heads=cfg.screen_heads) if cfg.screen else None
-        self.relevance = nn.Linear(w, D) if cfg.relevance else None
-        if self.relevance is not None:  # every scale starts at 1: the model first computes what one without does
+        # every relevance scale starts at 1 (zero outputs): the model first computes what one without them does
+        self.relevance = None
+        if cfg.relevance and cfg.relevance_input == "null":
+            self.relevance = nn.Linear(w, D)
             nn.init.zeros_(self.relevance.weight)
             nn.init.zeros_(self.relevance.bias)
+        elif cfg.relevance:
+            self.relevance = StatisticsRelevance()
 
     def forward(self, batch, full: bool = True, first_stage: bool | None = None, frozen: bool = False) -> "Outputs":
         """Outputs of the candidates ``batch.xq`` given the history ``batch.xh``, ``batch.yh``, ``batch.valid``.
@@ -122,7 +124,7 @@ class ICEEModel(nn.Module):
         with torch.no_grad() if frozen else contextlib.nullcontext():
             memory, key_mask = self.encode_history(b.xh, b.yh, b.valid, b.d, b.cat)
             q = self.embed_candidates(b.xq, b.d, b.cat)
-            logits = self.score(q, b.xq, memory, key_mask, b.xh, b.d, b.cat) if full else None
+            logits = self.score(q, b.xq, memory, key_mask, b.xh, b.d, b.cat, yh=b.yh, valid=b.valid) if full else None
         first = None
         if first_stage or (first_stage is None and self.screen is not None):
             cache = self.screen_features(q.detach(), b.xq, b.d, b.cat)
@@ -186,15 +188,20 @@ class ICEEModel(nn.Module):
             tok = blk(tok, None, uq, uh, key_mask, mm)
         return self.ln_mem(tok), key_mask
 
-    def relevance_scales(self, memory: torch.Tensor) -> torch.Tensor | None:
-        """``(S, d_max)`` per-dimension factors of the candidate path's positions, read from the null token's
-        encoding of the history (``memory`` ``(S, T+1, width)``), each in ``[e^-B, e^B]`` for
-        :data:`RELEVANCE_LOG_BOUND` ``B``: the model's in-context counterpart of a GP's per-dimension
-        lengthscales. None for a model without ``cfg.relevance``."""
+    def relevance_scales(self, memory: torch.Tensor, xh: torch.Tensor, yh: torch.Tensor | None,
+                         valid: torch.Tensor | None = None) -> torch.Tensor | None:
+        """``(S, d_max)`` per-dimension factors of the candidate path's positions (:mod:`icee_bo.relevance`), each
+        in ``[e^-3, e^3]``: the model's in-context counterpart of a GP's per-dimension lengthscales. Read from the
+        null token's encoding of the history (``memory`` ``(S, T+1, width)``) or from the statistics of the
+        history ``xh`` ``(S, T, d_max)``, ``yh`` ``(S, T)``, ``valid`` ``(S, T)`` (None: all), by
+        ``cfg.relevance_input``. None for a model without ``cfg.relevance``."""
         if self.relevance is None:
             return None
-        z = self.relevance(memory[:, 0])
-        return torch.exp(RELEVANCE_LOG_BOUND * torch.tanh(z / RELEVANCE_LOG_BOUND))
+        if self.cfg.relevance_input == "null":
+            return bounded_scales(self.relevance(memory[:, 0]))
+        if yh is None:
+            raise ConfigError("a model whose relevance scales read the history's statistics needs its values yh")
+        return bounded_scales(self.relevance(xh, yh, valid))
 
     def candidate_queries(self, q: torch.Tensor, xc: torch.Tensor, d: torch.Tensor,
                           cat: torch.Tensor | None = None, scale: torch.Tensor | None = None) -> tuple[torch.Tensor, ...]:
@@ -211,20 +218,23 @@ class ICEEModel(nn.Module):
 
     def score(self, q: torch.Tensor, xc: torch.Tensor, memory: torch.Tensor, key_mask: torch.Tensor | None,
               xh: torch.Tensor, d: torch.Tensor, cat: torch.Tensor | None = None,
-              queries: tuple[torch.Tensor, ...] | None = None) -> torch.Tensor:
+              queries: tuple[torch.Tensor, ...] | None = None, yh: torch.Tensor | None = None,
+              valid: torch.Tensor | None = None) -> torch.Tensor:
         """Logits of every candidate given the encoded history.
 
         Args:
             q: ``(S, Q, cand_width)`` from :meth:`embed_candidates`; xc: ``(S, Q, d_max)``;
             memory, key_mask: from :meth:`encode_history`; xh: ``(S, T, d_max)``; d: ``(S,)``;
             queries: :meth:`candidate_queries` of these candidates (None: computed here; a model with
-                ``cfg.relevance`` always computes them, from the history's relevance scales).
+                ``cfg.relevance`` always computes them, from the history's relevance scales);
+            yh, valid: the history's values ``(S, T)`` and mask (None: all valid), which the relevance
+                scales of ``cfg.relevance_input = "statistics"`` read.
 
         Returns:
             ``(S, Q, 2)`` logits for ``c = 1`` and ``c = 0``, followed (``cfg.predictive_bars = K``)
             by the ``K`` bar logits: ``(S, Q, 2 + K)``.
         """
-        scale = self.relevance_scales(memory)
+        scale = self.relevance_scales(memory, xh, yh, valid)
         if scale is not None and queries is not None:
             raise ConfigError("a model with relevance scales (cfg.relevance) computes its candidate queries from the "
                               "history: precomputed queries cannot serve it")

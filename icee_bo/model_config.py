@@ -7,13 +7,15 @@ from dataclasses import dataclass
 from icee_bo.errors import ConfigError
 from icee_bo.value_features import VALUE_FEATURES
 
-__all__ = ["ModelConfig", "SCORE_RULES", "ACQUISITIONS", "PREDICTIVE_ACQUISITIONS", "RANK_ONLY", "EI_OUTPUTS"]
+__all__ = ["ModelConfig", "SCORE_RULES", "ACQUISITIONS", "PREDICTIVE_ACQUISITIONS", "RANK_ONLY", "EI_OUTPUTS",
+           "RELEVANCE_INPUTS"]
 
 SCORE_RULES = ("logsigmoid", "logit")
 ACQUISITIONS = ("pi", "ei")
 PREDICTIVE_ACQUISITIONS = ("pred-pi", "pred-ei", "pred-ucb")  # read from the bar distribution
 RANK_ONLY = ("pred-ucb",)  # scores that are not log-probabilities: greedy decisions only
-EI_OUTPUTS = ("softplus", "log")  # what the model's scores rank by: probability or expected improvement
+EI_OUTPUTS = ("softplus", "log")
+RELEVANCE_INPUTS = ("null", "statistics")  # what a model's relevance scales read (icee_bo.relevance)  # what the model's scores rank by: probability or expected improvement
 
 
 @dataclass(frozen=True)
@@ -62,10 +64,13 @@ class ModelConfig:
             (:mod:`icee_bo.bar_distribution`), trained by its log-likelihood, and can rank by the
             PI, EI or lower quantile read from it (:data:`PREDICTIVE_ACQUISITIONS`); 0: none.
         relevance: the candidate path's distance bias weighs each input dimension by a factor that the model
-            reads from its encoding of the history (:meth:`icee_bo.model.ICEEModel.relevance_scales`), as a GP
-            fits a lengthscale per dimension; the history encoder's own bias stays isotropic, and a
-            categorical column's mismatch keeps its weight. Its queries then depend on the history, so a
-            campaign cannot cache them (:class:`icee_bo.decision.CandidateScorer`).
+            reads from the history (:mod:`icee_bo.relevance`), as a GP fits a lengthscale per dimension; the
+            history encoder's own bias stays isotropic, and a categorical column's mismatch keeps its weight.
+            Its queries then depend on the history, so a campaign cannot cache them
+            (:class:`icee_bo.decision.CandidateScorer`).
+        relevance_input: what the relevance scales read (:data:`RELEVANCE_INPUTS`): ``"null"``, the null
+            token's encoding of the history; ``"statistics"``, per-dimension rank correlations of the history
+            (:func:`icee_bo.relevance.dimension_statistics`) through a small MLP shared by the dimensions.
         acquisition: the rule the optimiser uses by default, one of :attr:`acquisitions`
             (``"ei"`` needs ``ei_head``, the ``"pred-*"`` rules ``predictive_bars``).
     """
@@ -88,6 +93,7 @@ class ModelConfig:
     screen_heads: int = 4
     screen_keys: int = 0
     relevance: bool = False
+    relevance_input: str = "null"
 
     def __post_init__(self) -> None:
         if self.width % self.heads or self.cand_width % self.heads:
@@ -101,6 +107,8 @@ class ModelConfig:
         if self.screen and self.relevance:
             raise ConfigError("a first stage (screen = true) reads isotropic positions: it cannot serve a model with "
                               "relevance scales (relevance = true)")
+        if self.relevance_input not in RELEVANCE_INPUTS:
+            raise ConfigError(f"relevance_input must be one of {RELEVANCE_INPUTS}, got {self.relevance_input!r}")
         if self.score_rule not in SCORE_RULES:
             raise ConfigError(f"score_rule must be one of {SCORE_RULES}, got {self.score_rule!r}")
         if self.predictive_bars < 0 or self.predictive_bars == 1:

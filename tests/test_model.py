@@ -161,7 +161,7 @@ def test_scorer_recomputes_queries_above_the_cache_budget(monkeypatch, tiny_mode
     assert torch.equal(fresh.log_scores(idx, y), cached.log_scores(idx, y))
 
 
-def _relevance_pair():
+def _relevance_pair(relevance_input: str = "null"):
     """A model without relevance scales and the same model with them (warm-started: every scale 1)."""
     import dataclasses
 
@@ -173,12 +173,14 @@ def _relevance_pair():
         plain = ICEEModel(ModelConfig(width=32, heads=2, history_layers=1, candidate_layers=2, ei_head=True)).eval()
         for blk in plain.cand_blocks:
             blk.attn.raw_scale.data.uniform_(5.0, 60.0)  # sharp distance biases: positions matter
-        scaled = ICEEModel(dataclasses.replace(plain.cfg, relevance=True)).eval()
-    assert warm_start(scaled, plain) == ["relevance.weight", "relevance.bias"]
+        scaled = ICEEModel(dataclasses.replace(plain.cfg, relevance=True, relevance_input=relevance_input)).eval()
+    fresh = warm_start(scaled, plain)
+    assert fresh and all(name.startswith("relevance.") for name in fresh)
     return plain, scaled
 
 
-def test_relevance_scales_start_as_the_model_without_them_and_weigh_dimensions(monkeypatch):
+@pytest.mark.parametrize("relevance_input", ["null", "statistics"])
+def test_relevance_scales_start_as_the_model_without_them_and_weigh_dimensions(monkeypatch, relevance_input):
     """cfg.relevance: a warm start from a model without scales decides bitwise as it does (every scale 1), in
     the scorer and in forward(); the scorer keeps no queries for it (they depend on the history); with scales r
     its candidate path is the plain one's with every position (candidates' and history points') multiplied by r,
@@ -189,10 +191,11 @@ def test_relevance_scales_start_as_the_model_without_them_and_weigh_dimensions(m
 
     import icee_bo.model as model_module
 
-    plain, scaled = _relevance_pair()
+    plain, scaled = _relevance_pair(relevance_input)
     gen = torch.Generator().manual_seed(7)
     x = torch.rand(1, 300, 2, generator=gen)
-    idx, y = torch.tensor([[3, 50, 120, 7, 220, 90]]), torch.randn(1, 6, generator=gen, dtype=torch.float64)
+    x[..., 1] = x[..., 1] ** 3  # the two dimensions' statistics differ
+    idx, y = torch.tensor([[3, 50, 120, 7, 220, 90, 11, 260]]), torch.randn(1, 8, generator=gen, dtype=torch.float64)
     for acq in ("pi", "ei"):
         a = CandidateScorer(plain, x, acquisition=acq).log_scores(idx, y)
         s = CandidateScorer(scaled, x, acquisition=acq)
@@ -200,46 +203,72 @@ def test_relevance_scales_start_as_the_model_without_them_and_weigh_dimensions(m
         assert torch.equal(s.log_scores(idx, y), a)
     xp = F.pad(x, (0, plain.cfg.d_max - 2))
     xh = xp[:, idx[0]]
-    batch = SimpleNamespace(xh=xh, yh=y, valid=torch.ones(1, 6, dtype=torch.bool), xq=xp, d=torch.tensor([2]), cat=None)
+    valid = torch.ones(1, 8, dtype=torch.bool)
+    batch = SimpleNamespace(xh=xh, yh=y, valid=valid, xq=xp, d=torch.tensor([2]), cat=None)
     with torch.inference_mode():
         assert torch.equal(scaled(batch).full, plain(batch).full)
     with torch.no_grad():
-        scaled.relevance.bias.copy_(torch.linspace(-2.0, 2.0, plain.cfg.d_max))  # scales e^-1.7 .. e^1.7
+        for p in scaled.relevance.parameters():
+            p.normal_(0.0, 2.0, generator=gen)
     with torch.inference_mode():
-        memory, mask = plain.encode_history(xh, y, batch.valid, batch.d)  # the encoder is the same in both
-        r = scaled.relevance_scales(memory)
-        assert torch.allclose(r, torch.exp(3 * torch.tanh(scaled.relevance.bias / 3)).expand(1, -1))
+        memory, mask = plain.encode_history(xh, y, valid, batch.d)  # the encoder is the same in both
+        r = scaled.relevance_scales(memory, xh, y, valid)
+        assert r.shape == (1, plain.cfg.d_max) and not torch.allclose(r[0, 0], r[0, 1], rtol=0.05)
+        assert bool(((r >= math.exp(-3) - 1e-6) & (r <= math.exp(3) + 1e-6)).all())
         q = plain.embed_candidates(xp, batch.d)
-        mine = scaled.score(q, xp, memory, mask, xh, batch.d)
+        mine = scaled.score(q, xp, memory, mask, xh, batch.d, yh=y, valid=valid)
         positions = model_module.positions  # the plain model with every position of its candidate path scaled by r
         monkeypatch.setattr(model_module, "positions", lambda x, d, cat, scale=None: positions(x, d, cat) * r[:, None, :2])
         assert torch.allclose(plain.score(q, xp, memory, mask, xh, batch.d), mine, atol=1e-5, rtol=0)
         monkeypatch.undo()
         assert not torch.allclose(plain.score(q, xp, memory, mask, xh, batch.d), mine, atol=1e-2)
-    with torch.no_grad():
-        scaled.relevance.bias.zero_()
-        scaled.relevance.weight.normal_(0.0, 1.0, generator=gen)
-        memory = [scaled.encode_history(xh, yy, batch.valid, batch.d)[0] for yy in (y, -y)]
-        r1, r2 = (scaled.relevance_scales(m) for m in memory)
-    assert r1.shape == (1, plain.cfg.d_max) and not torch.allclose(r1, r2)
-    assert bool(((r1 >= math.exp(-3) - 1e-6) & (r1 <= math.exp(3) + 1e-6)).all())
+        other = -y if relevance_input == "statistics" else torch.randn(1, 8, generator=gen, dtype=torch.float64)
+        r2 = scaled.relevance_scales(plain.encode_history(xh, other, valid, batch.d)[0], xh, other, valid)
+    assert not torch.allclose(r, r2)
 
 
-def test_relevance_scales_refuse_precomputed_queries_and_a_first_stage():
+def test_relevance_scales_refuse_precomputed_queries_a_missing_history_and_a_first_stage():
     from icee_bo.errors import ConfigError
     from icee_bo.model import ModelConfig
 
-    plain, scaled = _relevance_pair()
-    x = torch.rand(1, 50, 2)
-    q = plain.embed_candidates(F_pad(x, plain.cfg.d_max), torch.tensor([2]))
-    queries = plain.candidate_queries(q, F_pad(x, plain.cfg.d_max), torch.tensor([2]))
-    xh = F_pad(x[:, :4], plain.cfg.d_max)
-    memory, mask = scaled.encode_history(xh, torch.randn(1, 4, dtype=torch.float64), torch.ones(1, 4, dtype=torch.bool),
-                                         torch.tensor([2]))
-    with pytest.raises(ConfigError, match="precomputed queries"):
-        scaled.score(q, F_pad(x, plain.cfg.d_max), memory, mask, xh, torch.tensor([2]), None, queries)
+    for relevance_input in ("null", "statistics"):
+        plain, scaled = _relevance_pair(relevance_input)
+        d, x = torch.tensor([2]), F_pad(torch.rand(1, 50, 2), plain.cfg.d_max)
+        q = plain.embed_candidates(x, d)
+        queries = plain.candidate_queries(q, x, d)
+        xh, yh, valid = x[:, :4], torch.randn(1, 4, dtype=torch.float64), torch.ones(1, 4, dtype=torch.bool)
+        memory, mask = scaled.encode_history(xh, yh, valid, d)
+        with pytest.raises(ConfigError, match="precomputed queries"):
+            scaled.score(q, x, memory, mask, xh, d, None, queries, yh)
+    with pytest.raises(ConfigError, match="needs its values"):
+        scaled.score(q, x, memory, mask, xh, d)
     with pytest.raises(ConfigError, match="first stage"):
         ModelConfig(screen=True, relevance=True)
+    with pytest.raises(ConfigError, match="relevance_input"):
+        ModelConfig(relevance=True, relevance_input="nul")
+
+
+def test_dimension_statistics_read_ranks_trends_and_padding():
+    """The relevance statistics: a dimension the values rise along has a trend correlation near 1, one they fall
+    along near -1, a constant one 0, and a bowl around the incumbent shows in the other two; a monotone transform of
+    the values, and padded rows of junk, change nothing."""
+    from icee_bo.relevance import dimension_statistics
+
+    gen = torch.Generator().manual_seed(8)
+    x = torch.rand(2, 40, 4, generator=gen)
+    x[..., 3] = 0.5  # constant
+    y = (3 * x[..., 0] - x[..., 1] + 4 * (x[..., 2] - 0.5).square()).double()
+    st = dimension_statistics(x, y, None)
+    assert st.shape == (2, 4, 5)
+    assert bool((st[:, 0, 0] > 0.8).all()) and bool((st[:, 1, 0] < -0.1).all())
+    assert bool((st[:, 3, :4] == 0).all())
+    assert bool((st[:, 2, 1] > 0.3).all()) and bool((st[:, 2, 2] > 0.3).all())  # the bowl: away and squared
+    assert torch.allclose(st[..., 4], torch.full((2, 4), math.log(40) / math.log(100)))
+    assert torch.allclose(dimension_statistics(x, torch.exp(5 * y) - 7, None), st, atol=1e-6)
+    junk_x = torch.cat([x, torch.rand(2, 9, 4, generator=gen)], 1)
+    junk_y = torch.cat([y, -100 * torch.rand(2, 9, generator=gen, dtype=torch.float64)], 1)
+    valid = torch.cat([torch.ones(2, 40, dtype=torch.bool), torch.zeros(2, 9, dtype=torch.bool)], 1)
+    assert torch.allclose(dimension_statistics(junk_x, junk_y, valid), st, atol=1e-6)
 
 
 def F_pad(x, width):
