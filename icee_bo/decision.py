@@ -127,8 +127,9 @@ class CandidateScorer:
     N = 1,024, ``benchmarks/results/speed/levers.md``). The queries take ``4 h (dh + L (max(d) + 2))``
     bytes per candidate (``h`` heads of width ``dh``, ``L`` candidate blocks: 384 at d = 2 for the shipped
     models), beside the embeddings' ``4 cand_width``; above :data:`QUERY_CACHE_MAX_BYTES` in all, or for a
-    model whose queries read the history (``cfg.relevance``), they are recomputed in every decision instead. Both reflect the model's weights (and any autocast) when the
-    scorer was built: build a new scorer after the weights change.
+    model whose queries read the history (``cfg.relevance``), they are recomputed in every decision instead.
+    Both reflect the model's weights (and any autocast) when the scorer was built: build a new scorer after
+    the weights change.
 
     Args:
         model: a trained :class:`ICEEModel` (put in eval mode here).

@@ -46,8 +46,8 @@ from icee_bo import bar_distribution as bars
 from icee_bo.attention import Block, mismatch, positions
 from icee_bo.errors import ConfigError
 from icee_bo.first_stage import Screen
-from icee_bo.relevance import StatisticsRelevance, bounded_scales
 from icee_bo.model_config import ACQUISITIONS, PREDICTIVE_ACQUISITIONS, RANK_ONLY, SCORE_RULES, ModelConfig
+from icee_bo.relevance import StatisticsRelevance, bounded_scales
 from icee_bo.value_features import N_HIST_FEATURES, VALUE_FEATURES, history_features
 from icee_bo.values import standardize, value_scale
 
