@@ -75,10 +75,11 @@ def _campaigns(suite: str, runs: list, plain, scaled, start: int, budget: int) -
         U, values = _unit(np.asarray(task.X, float)), np.asarray(task.values, float)
         x = torch.tensor(U[None], dtype=torch.float32)
         idx, y = list(r["indices"][:start]), list(r["y"][:start])
+        scorer = CandidateScorer(scaled, x, threads=1)  # the candidates' part does not read the scales: built once
         while len(idx) < budget:
             _set_gp_scales(scaled, U, np.asarray(idx), np.asarray(y))
             with torch.inference_mode():
-                scores = CandidateScorer(scaled, x, threads=1).log_scores(torch.tensor([idx]), torch.tensor([y]))[0].numpy()
+                scores = scorer.log_scores(torch.tensor([idx]), torch.tensor([y]))[0].numpy()
             scores[idx] = -np.inf
             i = int(np.argmax(scores))
             idx.append(i)
@@ -118,12 +119,13 @@ def main(argv=None) -> None:
         task = make_task(r["spec"])
         U, values = _unit(np.asarray(task.X, float)), np.asarray(task.values, float)
         x = torch.tensor(U[None], dtype=torch.float32)
+        scorers = {"v10": CandidateScorer(plain, x, threads=1), "v10 + GP scales": CandidateScorer(scaled, x, threads=1)}
         for s in args.steps:
             idx, y = np.asarray(r["indices"][:s]), np.asarray(r["y"][:s])
             gp = _set_gp_scales(scaled, U, idx, y)
             with torch.inference_mode():
-                for name, model in (("v10", plain), ("v10 + GP scales", scaled)):
-                    scores = CandidateScorer(model, x, threads=1).log_scores(torch.tensor(idx[None]), torch.tensor(y[None]))
+                for name, scorer in scorers.items():
+                    scores = scorer.log_scores(torch.tensor(idx[None]), torch.tensor(y[None]))
                     out[s][name].append(_better(values, scores[0].numpy(), idx))
                 yt = torch.tensor(y).view(1, -1)
                 z = standardize(yt, torch.ones_like(yt, dtype=torch.bool))[0][0]

@@ -58,7 +58,7 @@ def dimension_statistics(xh: torch.Tensor, yh: torch.Tensor, valid: torch.Tensor
     n = wf.sum(1, keepdim=True).clamp_min(1.0)  # (S, 1, 1)
     u = rank.to(xh.dtype).unsqueeze(2)
     u = torch.where(w.unsqueeze(2), u - (wf * u).sum(1, keepdim=True) / n, torch.zeros_like(u))
-    best = torch.where(w, y, inf).argmin(1)  # (S,)
+    best = y.argmin(1)  # (S,): padding holds inf
     x_best = xh[torch.arange(S, device=xh.device), best].unsqueeze(1)  # (S, 1, D)
     mean = (wf * xh).sum(1, keepdim=True) / n
     trend = _corr(xh, u, wf, n)
